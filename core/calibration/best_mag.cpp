@@ -11,6 +11,7 @@
 #include "core/calibration/best_common.hpp"
 #include "core/calibration/coverage.hpp"
 #include "core/calibration/ellipsoid.hpp"
+#include "core/calibration/field_sphere.hpp"
 
 namespace shimmercal::calibration {
 namespace {
@@ -40,11 +41,6 @@ constexpr std::size_t kMinAlignmentPoses = 4;
 constexpr double kPoseFieldTolerance = 0.03;   // a pose whose |m| is off by more is disturbed
 constexpr double kFieldChangeRatio = 3.0;      // slow variance / white-noise variance
 constexpr double kDefaultDipDeg = 60.0;        // for the heading figure without an alignment
-
-bool overflow_chip(const std::optional<sensors::Chip>& chip) {
-  return chip && (*chip == sensors::Chip::HMC5843 || *chip == sensors::Chip::HMC5883L ||
-                  *chip == sensors::Chip::LSM303DLHC);
-}
 
 struct Candidate {
   EllipsoidFit fit;
@@ -231,7 +227,8 @@ Result<Solution> solve_best_mag(const CalibrationRun& run, const BestContext& ct
   std::vector<Warning> warnings;
 
   // 1. Samples.
-  const bool overflow_possible = overflow_chip(run.device.chips.mag);
+  const auto chip = run.device.chips.mag;
+  const sensors::SampleLimits limits = chip ? sensors::sample_limits(SensorKind::Mag, *chip) : sensors::SampleLimits{};
   std::vector<Vec3> samples;
   std::size_t overflow = 0;
   std::vector<std::string> changing;  // static captures during which the field changed
@@ -244,7 +241,7 @@ Result<Solution> solve_best_mag(const CalibrationRun& run, const BestContext& ct
       continue;
     }
     for (const auto& r : ms.raw) {
-      if (overflow_possible && (r[0] == -4096 || r[1] == -4096 || r[2] == -4096)) {
+      if (limits.overflowed(r)) {
         ++overflow;
         continue;
       }
@@ -261,16 +258,14 @@ Result<Solution> solve_best_mag(const CalibrationRun& run, const BestContext& ct
                       "rotate the device for 30 s or more during rotate-xyz");
 
   // 2. Coverage from a sphere fit with the datasheet shape.
-  const Mat3 m0_inv = ds->gain_matrix().inverse();
-  const Mat3 q0 = best::orthogonal_factor(m0_inv);
-  const Mat3 t0 = q0.transpose() * m0_inv;
-  const double det_sign = q0.determinant() < 0 ? -1.0 : 1.0;
-  auto sphere = fit_sphere_with_shape(samples, t0);
-  if (!sphere)
+  auto field_sphere = fit_field_sphere(samples, *ds);
+  if (!field_sphere)
     return make_error("poorCoverage", "the magnetometer readings do not span a sphere (planar or constant data)",
                       "rotate the device through all attitudes: upside down and on every side");
-  SphereCoverage coverage0;
-  for (const Vec3& u : samples) coverage0.add(q0 * sphere->apply(u));
+  const Mat3 q0 = field_sphere->to_case;
+  const double det_sign = q0.determinant() < 0 ? -1.0 : 1.0;
+  const Ellipsoid* sphere = &field_sphere->ellipsoid;
+  const SphereCoverage coverage0 = field_coverage(samples, *field_sphere);
   if (coverage0.covered_pct() < kRefuseCoveragePct)
     return make_error(
         "poorCoverage",

@@ -40,6 +40,30 @@ inline constexpr const char* kMethodUnavailable = "methodUnavailable";
 // The run is for a sensor this solver or this hardware does not have.
 inline constexpr const char* kUnsupportedSensor = "unsupportedSensor";
 
+// ---- errors of a guided step (core/procedure): the step failed, the run keeps its other steps ----
+
+// A static step could not settle: the device never held still for the capture window
+// within the step's timeout (also a best-solver warning: a static capture was not still).
+inline constexpr const char* kDeviceMoved = "deviceMoved";
+// A face step found another face up than requested (judged with the datasheet defaults).
+inline constexpr const char* kWrongFace = "wrongFace";
+// A command that does not fit the state: endStep without that step in progress, endStep of a
+// step that ends by itself.
+inline constexpr const char* kStepOutOfOrder = "stepOutOfOrder";
+// beginStep while another step is in progress.
+inline constexpr const char* kStepInProgress = "stepInProgress";
+// A step name this sensor's procedure does not have.
+inline constexpr const char* kUnknownStep = "unknownStep";
+// A sensor the step needs is not in the stream.
+inline constexpr const char* kSensorNotStreaming = "sensorNotStreaming";
+// A rotation step that did not end within its time limit.
+inline constexpr const char* kStepTimeout = "stepTimeout";
+// A magnetometer rotation that covered too little of the sphere (e.g. only yawing on a table);
+// also the best solver's refusal and warning.
+inline constexpr const char* kPoorCoverage = "poorCoverage";
+// Too few static poses (multi-pose step; the best accelerometer solver's refusal).
+inline constexpr const char* kTooFewPoses = "tooFewPoses";
+
 // ---- warnings: the run was solved, but the user should know ----
 
 // The chip or range of the sensor is unknown, so the datasheet-based plausibility checks
@@ -50,5 +74,14 @@ inline constexpr const char* kDatasheetUnknown = "datasheetUnknown";
 inline constexpr const char* kAlignmentFromDatasheet = "alignmentFromDatasheet";
 // Magnetometer samples overflowed (-4096) and were left out.
 inline constexpr const char* kMagOverflow = "magOverflow";
+// A face was captured tilted (datasheet judgement); a turn did not come back to where it
+// started (closure measured by the accelerometer); the field missed some case axes.
+inline constexpr const char* kFaceTilted = "faceTilted";
+inline constexpr const char* kClosureError = "closureError";
+inline constexpr const char* kPoleGap = "poleGap";
+// A turn without still moments before or after it, or about the vertical: its closure error
+// cannot be measured (also the best gyroscope solver's warnings).
+inline constexpr const char* kNoStillMargin = "noStillMargin";
+inline constexpr const char* kClosureUnobservable = "closureUnobservable";
 
 }  // namespace shimmercal::calibration::codes

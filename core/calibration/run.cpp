@@ -26,6 +26,25 @@ Vec3 face_up_vector(Face f) {
   return v;
 }
 
+Face closest_face(const Vec3& up) {
+  Face best = Face::XPlus;
+  double best_dot = -2;
+  const Vec3 u = up.normalized();
+  for (Face f : kAllFaces) {
+    const double d = face_up_vector(f).dot(u);
+    if (d > best_dot) {
+      best_dot = d;
+      best = f;
+    }
+  }
+  return best;
+}
+
+void StepCapture::push(const ImuSample& sample) {
+  for (std::size_t i = 0; i < series.size(); ++i)
+    if (sample.raw[i]) series[i].push(sample.t_s, *sample.raw[i]);
+}
+
 Vec3 SensorSeries::mean() const {
   Vec3 s = Vec3::Zero();
   for (const auto& r : raw) s += to_vec3(r);

@@ -23,6 +23,12 @@ inline constexpr Face kAllFaces[] = {Face::XPlus, Face::XMinus, Face::YPlus,
 std::string_view face_name(Face f);  // "x+", "x-", ...
 std::optional<Face> parse_face(std::string_view step);
 Vec3 face_up_vector(Face f);         // case-frame unit vector that points up, e.g. x+ -> (1,0,0)
+// The face whose up vector is closest to the direction `up` (any length > 0).
+Face closest_face(const Vec3& up);
+// A face capture whose gravity direction, calibrated with datasheet parameters, is further
+// than this from the face's axis was taken with another side up (datasheet sensitivities and
+// alignments are good to a few degrees, a wrong face is at least 90 deg off).
+inline constexpr double kFaceAxisToleranceDeg = 30.0;
 
 // Every step name of the API: accelerometer faces and "pose" (any static attitude);
 // gyroscope "stationary", the turns and "multi-pose"; magnetometer "rotate-xyz" (and "pose").
@@ -45,6 +51,15 @@ struct SensorSeries {
   Vec3 mean() const;  // zero vector when empty
 };
 
+// One reading of every streamed sensor at one device time, as a procedure is fed them.
+struct ImuSample {
+  double t_s = 0;                            // device time in seconds (unwrapped)
+  std::array<std::optional<Raw3>, 4> raw;    // indexed by SensorKind; empty when not streamed
+
+  const std::optional<Raw3>& of(SensorKind s) const { return raw[static_cast<std::size_t>(s)]; }
+  std::optional<Raw3>& of(SensorKind s) { return raw[static_cast<std::size_t>(s)]; }
+};
+
 // One step as captured. For a static step the series hold the still window that was
 // averaged; for a rotation everything between its begin and end.
 struct StepCapture {
@@ -53,6 +68,8 @@ struct StepCapture {
 
   SensorSeries& of(SensorKind s) { return series[static_cast<std::size_t>(s)]; }
   const SensorSeries& of(SensorKind s) const { return series[static_cast<std::size_t>(s)]; }
+  // Appends the readings of every sensor present in the sample.
+  void push(const ImuSample& sample);
 };
 
 struct DeviceInfo {

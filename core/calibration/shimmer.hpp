@@ -33,6 +33,16 @@ Result<CalibrationParameters> gyro_from_integrals(const Vec3& offset_counts, con
                                                   const Mat3& rotation_deg);
 inline Mat3 shimmer_turns_deg() { return Mat3::Identity() * 360.0; }
 
+// One Shimmer turn (axis 0..2 = rotate-x|y|z) measured with datasheet parameters, as its
+// rotation vector in degrees: refused unless it is one clockwise turn about its own axis.
+// Datasheet sensitivities are good to a few %, so a turn outside 300..420 deg was not 360 deg
+// (insufficientRotation, excessiveRotation); a rotation vector further than 45 deg from the
+// axis was about another axis, or anticlockwise (wrongTurnAxis, naming which).
+inline constexpr double kMinShimmerTurnDeg = 300.0;
+inline constexpr double kMaxShimmerTurnDeg = 420.0;
+inline constexpr double kMaxTurnAxisErrorDeg = 45.0;
+Result<void> check_shimmer_turn(int axis, const Vec3& rotation_deg);
+
 // Magnetometer, the application's sphere method (manual Appendix IV): per axis the centre
 // (max + min) / 2 is the offset and the half range (max - min) / 2 the sensitivity, in
 // counts per local field unit, so a calibrated field has magnitude about 1.

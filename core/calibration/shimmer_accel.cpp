@@ -18,9 +18,6 @@ namespace {
 // Two faces closer than this fraction of the largest face-to-face distance (about 20 deg
 // apart on the gravity sphere) are taken to be the same orientation.
 constexpr double kDuplicateFaceFraction = 0.35;
-// A face whose gravity direction (with datasheet parameters) is further than this from
-// the face's axis was captured with another side up.
-constexpr double kMaxFaceAxisErrorDeg = 30.0;
 
 std::string join_names(const std::vector<std::string_view>& names) {
   std::string out;
@@ -29,20 +26,6 @@ std::string join_names(const std::vector<std::string_view>& names) {
     out += names[i];
   }
   return out;
-}
-
-// The face whose up vector is closest to the direction v.
-Face closest_face(const Vec3& v) {
-  Face best = Face::XPlus;
-  double best_dot = -2;
-  for (Face f : kAllFaces) {
-    const double d = face_up_vector(f).dot(v.normalized());
-    if (d > best_dot) {
-      best_dot = d;
-      best = f;
-    }
-  }
-  return best;
 }
 
 // Datasheet-free: the six means lie on an ellipsoid about the offset, so two distinct
@@ -70,7 +53,7 @@ Result<void> check_face_axes(const std::array<Vec3, 6>& means, const Calibrator&
     const Face f = kAllFaces[i];
     const Vec3 c = datasheet.apply(means[i]);
     const double err = angle_between_deg(c, face_up_vector(f));
-    if (err <= kMaxFaceAxisErrorDeg) continue;
+    if (err <= kFaceAxisToleranceDeg) continue;
     const Face seen = closest_face(c);
     return make_error(codes::kWrongFaceAxis,
                       fmt::format("the {} capture has {} up, not {} (gravity is {:.0f} deg from the {} axis)",

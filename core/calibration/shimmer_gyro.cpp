@@ -16,15 +16,10 @@ namespace {
 
 constexpr std::string_view kTurnSteps[] = {"rotate-x", "rotate-y", "rotate-z"};
 constexpr const char* kAxisNames = "xyz";
-// With datasheet parameters a full turn must measure within these bounds (datasheet
-// sensitivities are good to a few %, so anything outside is a turn that was not 360 deg).
-constexpr double kMinTurnDeg = 300.0;
-constexpr double kMaxTurnDeg = 420.0;
-// A turn whose rotation vector is further than this from its axis was about another axis.
-constexpr double kMaxTurnAxisErrorDeg = 45.0;
 
-// Checks one turn measured with datasheet parameters (rotation vector in degrees).
-Result<void> check_turn(int axis, const Vec3& rotation_deg) {
+}  // namespace
+
+Result<void> check_shimmer_turn(int axis, const Vec3& rotation_deg) {
   const std::string_view step = kTurnSteps[axis];
   const Vec3 e = Vec3::Unit(axis);
   const double off_axis = angle_between_deg(rotation_deg, e);
@@ -43,20 +38,18 @@ Result<void> check_turn(int axis, const Vec3& rotation_deg) {
                       fmt::format("turn about the {} axis and repeat {}", kAxisNames[axis], step));
   }
   const double angle = rotation_deg.norm();
-  if (angle < kMinTurnDeg)
+  if (angle < kMinShimmerTurnDeg)
     return make_error(codes::kInsufficientRotation,
                       fmt::format("{} turned only {:.0f} deg; a full turn of 360 deg is needed", step, angle),
                       fmt::format("turn one full turn about {} until the device is back where it started, then end "
                                   "the step",
                                   kAxisNames[axis]));
-  if (angle > kMaxTurnDeg)
+  if (angle > kMaxShimmerTurnDeg)
     return make_error(codes::kExcessiveRotation,
                       fmt::format("{} turned {:.0f} deg; exactly one full turn of 360 deg is needed", step, angle),
                       "turn once, and end the step when the device is back where it started");
   return {};
 }
-
-}  // namespace
 
 Result<Solution> solve_shimmer_gyro(const CalibrationRun& run, const SolveContext& /*ctx*/) {
   const SensorKind sensor = SensorKind::Gyro;
@@ -108,7 +101,7 @@ Result<Solution> solve_shimmer_gyro(const CalibrationRun& run, const SolveContex
     if (auto c = Calibrator::create(ds->defaults()); c.ok()) datasheet = *c;
   if (datasheet) {
     for (int a = 0; a < 3; ++a)
-      if (auto r = check_turn(a, datasheet->inverse_gain() * integrals.col(a)); !r) return r.error();
+      if (auto r = check_shimmer_turn(a, datasheet->inverse_gain() * integrals.col(a)); !r) return r.error();
   }
 
   auto params = gyro_from_integrals(*offset, integrals, shimmer_turns_deg());

@@ -1,5 +1,7 @@
 #include "core/calibration/still_intervals.hpp"
 
+#include "core/calibration/captures.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -26,6 +28,12 @@ double StillnessDetector::Sums::variance(int axis) const {
 StillnessDetector::StillnessDetector(StillnessConfig config, std::optional<NoiseLevels> noise)
     : config_(config), noise_(std::move(noise)) {
   if (noise_) state_ = State::Moving;
+}
+
+StillnessDetector StillnessDetector::with_prior(const NoiseLevels& prior, StillnessConfig config) {
+  StillnessDetector d(config, prior);
+  d.refine_prior_ = true;
+  return d;
 }
 
 void StillnessDetector::reset() {
@@ -67,19 +75,44 @@ StillnessDetector::State StillnessDetector::feed(double t_s, const Raw3& accel, 
   if (state_ == State::Learning) {
     learn_sums_.add(s.v, +1);
     if (t_s - t_first_s_ >= config_.learn_s && learn_sums_.n >= 2) {
-      NoiseLevels n;
-      for (int i = 0; i < 3; ++i) n.accel[i] = learn_sums_.variance(i);
-      if (use_gyro_) {
-        Vec3 g;
-        for (int i = 0; i < 3; ++i) g[i] = learn_sums_.variance(3 + i);
-        n.gyro = g;
-      }
-      noise_ = n;
+      noise_ = measured(learn_sums_);
+      measured_ = true;
       state_ = State::Moving;
     }
   }
   if (state_ != State::Learning) evaluate();
+  if (refine_prior_ && !measured_) refine_prior(s);
   return state_;
+}
+
+NoiseLevels StillnessDetector::measured(const Sums& sums) const {
+  NoiseLevels n;
+  for (int i = 0; i < 3; ++i) n.accel[i] = sums.variance(i);
+  if (use_gyro_) {
+    Vec3 g;
+    for (int i = 0; i < 3; ++i) g[i] = sums.variance(3 + i);
+    n.gyro = g;
+  }
+  return n;
+}
+
+void StillnessDetector::refine_prior(const Sample& s) {
+  if (state_ != State::Still) {
+    learn_sums_ = {};
+    return;
+  }
+  if (learn_sums_.n == 0) still_since_s_ = s.t_s;
+  learn_sums_.add(s.v, +1);
+  if (s.t_s - still_since_s_ < config_.learn_s || learn_sums_.n < 2) return;
+  // Between the floor (quantisation is no motion) and the prior (an upper bound at rest: a
+  // still period noisier than that was slow motion the prior's thresholds let through).
+  const NoiseLevels m = measured(learn_sums_);
+  const double floor = config_.noise_floor_counts2;
+  for (int i = 0; i < 3; ++i) noise_->accel[i] = std::clamp(m.accel[i], floor, noise_->accel[i]);
+  if (noise_->gyro && m.gyro)
+    for (int i = 0; i < 3; ++i) (*noise_->gyro)[i] = std::clamp((*m.gyro)[i], floor, (*noise_->gyro)[i]);
+  measured_ = true;
+  learn_sums_ = {};
 }
 
 void StillnessDetector::evaluate() {
@@ -97,6 +130,24 @@ void StillnessDetector::evaluate() {
   quiet_ = window_complete_ && ratio_ < config_.quiet_factor;
   if (quiet_) state_ = State::Still;
   else if (ratio_ > config_.moving_factor) state_ = State::Moving;
+}
+
+std::optional<NoiseLevels> datasheet_noise(const DeviceInfo& device, SensorKind primary,
+                                           std::optional<SensorKind> secondary) {
+  auto variance = [&device](SensorKind sensor) -> std::optional<Vec3> {
+    const auto ds = datasheet_for(device, sensor);
+    if (!ds || !ds->table->rest_noise_sd) return std::nullopt;
+    const Vec3 sd_counts = ds->defaults().sensitivity * *ds->table->rest_noise_sd;
+    return Vec3(sd_counts.cwiseAbs2());
+  };
+  const auto a = variance(primary);
+  if (!a) return std::nullopt;
+  NoiseLevels n{*a, std::nullopt};
+  if (secondary) {
+    n.gyro = variance(*secondary);
+    if (!n.gyro) return std::nullopt;
+  }
+  return n;
 }
 
 NoiseLevels noise_of(const SensorSeries& accel, const SensorSeries* gyro, std::size_t begin, std::size_t end) {

@@ -9,7 +9,9 @@
 // The window is "quiet" when it spans its full length and ratio < quiet_factor. The state
 // turns Still on a quiet window and back to Moving only when ratio > moving_factor, so it
 // does not flicker near the threshold (hysteresis). The noise is given, or learnt from the
-// first `learn_s` seconds (which must then be still). Windows are in seconds, so any sample
+// first `learn_s` seconds (which must then be still), or starts from a prior (datasheet
+// noise, datasheet_noise()) and is replaced by the noise measured over the first `learn_s`
+// seconds the detector judges still (with_prior). Windows are in seconds, so any sample
 // rate behaves the same; sums are kept in integers, so results are exact and deterministic
 // however long the stream runs.
 //
@@ -46,6 +48,10 @@ class StillnessDetector {
   enum class State : uint8_t { Learning, Moving, Still };
 
   explicit StillnessDetector(StillnessConfig config = {}, std::optional<NoiseLevels> noise = std::nullopt);
+  // Starts from `prior` (an upper bound of the noise at rest, e.g. datasheet_noise()) and
+  // replaces it, once, by the noise measured over the first learn_s seconds of Still state,
+  // kept between the noise floor and the prior.
+  static StillnessDetector with_prior(const NoiseLevels& prior, StillnessConfig config = {});
 
   // One sample; `gyro` may be null, but must then be null for every sample (the first sample
   // decides whether the gyroscope takes part). Timestamps must not decrease.
@@ -59,6 +65,9 @@ class StillnessDetector {
   std::size_t window_samples() const { return window_.size(); }
   double window_begin_s() const { return window_.empty() ? 0.0 : window_.front().t_s; }
   const std::optional<NoiseLevels>& noise() const { return noise_; }
+  // True once the noise in use was measured on this stream (learnt from the start, or the
+  // prior replaced); false while a given noise or the prior is in use.
+  bool noise_measured() const { return measured_; }
   const StillnessConfig& config() const { return config_; }
 
  private:
@@ -73,6 +82,8 @@ class StillnessDetector {
     double variance(int axis) const;
   };
   void evaluate();
+  void refine_prior(const Sample& s);
+  NoiseLevels measured(const Sums& sums) const;
 
   StillnessConfig config_;
   std::optional<NoiseLevels> noise_;
@@ -81,11 +92,14 @@ class StillnessDetector {
   bool started_ = false;
   bool window_complete_ = false;
   bool quiet_ = false;
+  bool refine_prior_ = false;  // with_prior: the first still period replaces the noise
+  bool measured_ = false;
+  double still_since_s_ = 0;
   double ratio_ = 0;
   double t_first_s_ = 0;
   std::array<int64_t, 6> reference_{};
   std::deque<Sample> window_;
-  Sums window_sums_, learn_sums_;
+  Sums window_sums_, learn_sums_;  // learn_sums_: the learning period, or the still period (prior)
 };
 
 // A still stretch of one capture: samples [begin, end) and their device times.
@@ -101,6 +115,13 @@ struct SegmentationConfig {
   double guard_s = 0.1;         // trimmed from both ends of each stretch
   double min_duration_s = 0.5;  // shorter stretches (after trimming) are dropped
 };
+
+// Noise variances (counts², per axis) from the datasheet rest-noise bounds
+// (sensors::SensorChip::rest_noise_sd) of `primary` and, when given, `secondary` (e.g. an
+// accelerometer and the gyroscope) at their recorded ranges: the prior of
+// StillnessDetector::with_prior. nullopt when a chip, range or bound is unknown.
+std::optional<NoiseLevels> datasheet_noise(const DeviceInfo& device, SensorKind primary,
+                                           std::optional<SensorKind> secondary = std::nullopt);
 
 // Per-axis sample variance of samples [begin, end) (zero when fewer than two).
 NoiseLevels noise_of(const SensorSeries& accel, const SensorSeries* gyro, std::size_t begin, std::size_t end);

@@ -21,6 +21,16 @@ RangeSpec range(uint8_t code, double full_scale, double offset, double sens, con
   return range(code, full_scale, offset, Vec3::Constant(sens), align);
 }
 
+// Rest-noise bounds (SensorChip::rest_noise_sd), per sample: the MPU gyroscopes' datasheet
+// total RMS noise (MPU-9150 0.06 deg/s, MPU-9250 0.1 deg/s) doubled; generous bounds of 5 mg
+// (MEMS) and 6 mg (analog) for the accelerometers and 0.3 deg/s for the analog Shimmer2
+// gyroscope. They only need to be above the real noise: the first still period replaces them.
+constexpr double kMemsAccelNoise = 0.05;    // m/s^2
+constexpr double kAnalogAccelNoise = 0.06;  // m/s^2
+constexpr double kAnalogGyroNoise = 0.3;    // deg/s
+constexpr double kMpu9150Noise = 0.12;      // deg/s
+constexpr double kMpu9250Noise = 0.2;       // deg/s
+
 // Every table of the user manual's Appendix I. Alignment matrices are written row by row.
 struct Tables {
   // Shimmer2/2r (Tables 4-7)
@@ -88,19 +98,19 @@ struct Tables {
     using S = SensorKind;
     using U = Unit;
     chips = {
-        {S::LnAccel, Chip::MMA7260, U::MetresPerSecondSquared, "g", mma7260, 0},
-        {S::LnAccel, Chip::MMA7361, U::MetresPerSecondSquared, "g", mma7361, 0},
-        {S::Gyro, Chip::Shimmer2Gyro, U::DegreesPerSecond, "deg/s", s2_gyro, 0},
-        {S::Mag, Chip::HMC5843, U::Gauss, "Ga", hmc5843, 1},
-        {S::Mag, Chip::HMC5883L, U::Gauss, "Ga", hmc5883l, 1},
-        {S::LnAccel, Chip::KXRB5_2042, U::MetresPerSecondSquared, "g", kxrb5, 0},
-        {S::LnAccel, Chip::KXTC9_2050, U::MetresPerSecondSquared, "g", kxtc9, 0},
-        {S::WrAccel, Chip::LSM303DLHC, U::MetresPerSecondSquared, "g", dlhc_accel, 0},
-        {S::WrAccel, Chip::LSM303AHTR, U::MetresPerSecondSquared, "g", ahtr_accel, 0},
-        {S::Gyro, Chip::MPU9150, U::DegreesPerSecond, "deg/s", mpu_gyro, 1},
-        {S::Gyro, Chip::MPU9250, U::DegreesPerSecond, "deg/s", mpu_gyro, 1},
-        {S::Mag, Chip::LSM303DLHC, U::Gauss, "Ga", dlhc_mag, 1},
-        {S::Mag, Chip::LSM303AHTR, U::Gauss, "Ga", ahtr_mag, 0},
+        {S::LnAccel, Chip::MMA7260, U::MetresPerSecondSquared, "g", mma7260, 0, kAnalogAccelNoise},
+        {S::LnAccel, Chip::MMA7361, U::MetresPerSecondSquared, "g", mma7361, 0, kAnalogAccelNoise},
+        {S::Gyro, Chip::Shimmer2Gyro, U::DegreesPerSecond, "deg/s", s2_gyro, 0, kAnalogGyroNoise},
+        {S::Mag, Chip::HMC5843, U::Gauss, "Ga", hmc5843, 1, std::nullopt},
+        {S::Mag, Chip::HMC5883L, U::Gauss, "Ga", hmc5883l, 1, std::nullopt},
+        {S::LnAccel, Chip::KXRB5_2042, U::MetresPerSecondSquared, "g", kxrb5, 0, kMemsAccelNoise},
+        {S::LnAccel, Chip::KXTC9_2050, U::MetresPerSecondSquared, "g", kxtc9, 0, kMemsAccelNoise},
+        {S::WrAccel, Chip::LSM303DLHC, U::MetresPerSecondSquared, "g", dlhc_accel, 0, kMemsAccelNoise},
+        {S::WrAccel, Chip::LSM303AHTR, U::MetresPerSecondSquared, "g", ahtr_accel, 0, kMemsAccelNoise},
+        {S::Gyro, Chip::MPU9150, U::DegreesPerSecond, "deg/s", mpu_gyro, 1, kMpu9150Noise},
+        {S::Gyro, Chip::MPU9250, U::DegreesPerSecond, "deg/s", mpu_gyro, 1, kMpu9250Noise},
+        {S::Mag, Chip::LSM303DLHC, U::Gauss, "Ga", dlhc_mag, 1, std::nullopt},
+        {S::Mag, Chip::LSM303AHTR, U::Gauss, "Ga", ahtr_mag, 0, std::nullopt},
     };
   }
 };

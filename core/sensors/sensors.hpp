@@ -72,6 +72,10 @@ struct SensorChip {
   std::string_view full_scale_unit;  // "g", "deg/s", "Ga"
   std::span<const RangeSpec> ranges; // in order of increasing full scale
   uint8_t default_code;              // range after a configuration reset
+  // Per-sample standard deviation (natural units: m/s^2, deg/s) that this sensor stays below
+  // at rest: the datasheet noise with a margin of about 2. It seeds stillness detection until
+  // the device's own noise has been measured; empty for the magnetometers (not used there).
+  std::optional<double> rest_noise_sd;
 
   const RangeSpec* find_code(uint8_t code) const;
   // Accepts the full scale with a small tolerance (1.3 matches 1.3 Ga).
@@ -117,6 +121,10 @@ struct SampleLimits {
   std::optional<int32_t> overflow_value;
 
   bool saturated(int32_t v) const { return v <= min || v >= max || (overflow_value && v == *overflow_value); }
+  // A reading with an axis at the overflow marker (magnetometers whose field exceeds the range).
+  bool overflowed(const Raw3& r) const {
+    return overflow_value && (r[0] == *overflow_value || r[1] == *overflow_value || r[2] == *overflow_value);
+  }
 };
 // The limits of a chip's sensor: 12-bit MSP430 ADC (0..4095) for the analog sensors,
 // 12-bit signed with overflow marker for HMC5843/HMC5883L and the LSM303DLHC magnetometer,

@@ -9,7 +9,7 @@ using calibration::StepCapture;
 
 ScenarioBuilder::ScenarioBuilder(ImuModel model, calibration::DeviceInfo device, SensorKind sensor,
                                  uint64_t seed, double rate_hz)
-    : model_(std::move(model)), rng_(seed), rate_hz_(rate_hz) {
+    : model_(std::move(model)), rng_(seed), sampler_(rate_hz) {
   run_.device = std::move(device);
   run_.device.rate_hz = rate_hz;
   run_.sensor = sensor;
@@ -22,18 +22,12 @@ StepCapture& ScenarioBuilder::begin_step(const std::string& step) {
 }
 
 void ScenarioBuilder::run_for(double seconds, StepCapture* into) {
-  const double dt = 1.0 / rate_hz_;
-  const auto n = static_cast<uint64_t>(std::llround(seconds * rate_hz_));
+  const auto n = static_cast<uint64_t>(std::llround(seconds * sampler_.rate_hz()));
   for (uint64_t i = 0; i < n; ++i) {
-    // Sample instants are k / rate exactly, so long runs do not accumulate rounding.
-    const double t_next = double(sample_index_ + 1) * dt;
-    motion_.advance(t_next - motion_.state().t_s);
-    ++sample_index_;
-    if (!into) continue;
-    for (SensorKind s : sensors::kAllSensorKinds) {
-      if (!model_.has(s)) continue;
-      if (auto raw = model_.sense(s, motion_.state(), rng_)) into->of(s).push(motion_.state().t_s, *raw);
-    }
+    if (into)
+      into->push(sampler_.next(motion_, model_, rng_));
+    else
+      sampler_.skip(motion_);
   }
 }
 

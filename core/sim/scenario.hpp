@@ -8,6 +8,7 @@
 #include "core/calibration/run.hpp"
 #include "core/sim/imu_model.hpp"
 #include "core/sim/motion.hpp"
+#include "core/sim/sampler.hpp"
 
 namespace shimmercal::sim {
 
@@ -56,8 +57,7 @@ class ScenarioBuilder {
   ImuModel model_;
   MotionModel motion_;
   Rng rng_;
-  double rate_hz_;
-  uint64_t sample_index_ = 0;
+  ImuSampler sampler_;
   calibration::CalibrationRun run_;
 };
 

@@ -88,6 +88,53 @@ TEST(StillnessDetector, DeterministicAndExactOverLongStreams) {
   EXPECT_NEAR(a.ratio(), 1.0, 0.05);  // integer sums: no drift after 2000 s at a large level
 }
 
+TEST(StillnessDetector, DatasheetPriorJudgesUntilTheFirstStillPeriodIsMeasured) {
+  for (double rate : {51.2, 1024.0}) {
+    // Prior: 16 counts² per axis; the stream's real noise is about 1 count².
+    Feed f{StillnessDetector::with_prior(NoiseLevels{Vec3::Constant(16.0), std::nullopt})};
+    f.rate_hz = rate;
+    EXPECT_EQ(f.run(0.3, 1), State::Moving);  // window not full yet
+    EXPECT_EQ(f.run(0.3, 1), State::Still);   // judged with the prior
+    EXPECT_FALSE(f.det.noise_measured());
+    EXPECT_EQ(f.det.noise()->accel.x(), 16.0);
+    f.run(1.0, 1);  // learn_s of Still state
+    ASSERT_TRUE(f.det.noise_measured()) << rate;
+    EXPECT_NEAR(f.det.noise()->accel.x(), 1.0, 0.1) << rate;
+    // Now judged with the measured noise: a wobble of 3 counts (ratio 9) is motion, which
+    // the prior (ratio 0.6) would have missed.
+    EXPECT_EQ(f.run(1.0, 3), State::Moving) << rate;
+  }
+}
+
+TEST(StillnessDetector, MeasuredNoiseStaysBetweenTheFloorAndThePrior) {
+  // A constant signal measures zero noise: the floor keeps quantisation from reading as motion.
+  Feed quiet{StillnessDetector::with_prior(NoiseLevels{Vec3::Constant(16.0), std::nullopt})};
+  quiet.run(2.0, 0);
+  ASSERT_TRUE(quiet.det.noise_measured());
+  EXPECT_EQ(quiet.det.noise()->accel.x(), StillnessConfig{}.noise_floor_counts2);
+  // Slow motion the prior lets through is never learnt as noise above the prior.
+  Feed noisy{StillnessDetector::with_prior(NoiseLevels{Vec3::Constant(4.0), std::nullopt})};
+  noisy.run(2.0, 3);  // ratio 9/4 = 2.25: quiet under the prior
+  ASSERT_TRUE(noisy.det.noise_measured());
+  EXPECT_EQ(noisy.det.noise()->accel.x(), 4.0);
+}
+
+TEST(StillnessDetector, DatasheetNoiseOfADevice) {
+  const auto model = sim::make_shimmer3_model(1);
+  const auto device = sim::device_info_for(model, sensors::Hardware::Shimmer3, 51.2);
+  const auto n = datasheet_noise(device, SensorKind::LnAccel, SensorKind::Gyro);
+  ASSERT_TRUE(n.has_value());
+  // KXRB5-2042: 83 counts per m/s², 0.05 m/s² -> (4.15 counts)²; MPU9150 at 500 deg/s: 65.5
+  // counts per deg/s, 0.12 deg/s -> (7.86 counts)².
+  EXPECT_NEAR(n->accel.x(), 4.15 * 4.15, 1e-9);
+  ASSERT_TRUE(n->gyro.has_value());
+  EXPECT_NEAR(n->gyro->x(), 7.86 * 7.86, 1e-9);
+  EXPECT_FALSE(datasheet_noise(device, SensorKind::Mag).has_value());  // no bound for magnetometers
+  calibration::DeviceInfo unknown = device;
+  unknown.range_code[std::size_t(SensorKind::Gyro)].reset();
+  EXPECT_FALSE(datasheet_noise(unknown, SensorKind::LnAccel, SensorKind::Gyro).has_value());
+}
+
 // Offline segmentation against the schedule of turns_between_poses: static 2.5 s, turn 1.5 s.
 std::vector<StillInterval> segment(double rate_hz, double& capture_start_s) {
   sim::ImuModel model = sim::make_shimmer3_model(17);
