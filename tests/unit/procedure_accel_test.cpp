@@ -6,6 +6,7 @@
 #include <algorithm>
 
 #include "core/calibration/errors.hpp"
+#include "core/formats/recording.hpp"
 #include "core/sim/metrics.hpp"
 #include "tests/unit/procedure_test_support.hpp"
 
@@ -70,6 +71,14 @@ TEST(AccelSixFaceProcedure, FacesInAnyOrderAndRepeatedCompleteAndSolveToTheTruth
     const auto ready = s.proc().take_events();
     ASSERT_EQ(ready.size(), 1u);
     EXPECT_EQ(event_name(ready[0]), "solutionReady");
+
+    // The run records and solves again offline to the same parameters.
+    auto again = formats::read_recording(formats::write_recording(s.proc().run()));
+    ASSERT_TRUE(again.ok()) << again.error().message;
+    auto resolved = calibration::solve(*again, calibration::Method::Shimmer);
+    ASSERT_TRUE(resolved.ok()) << resolved.error().message;
+    EXPECT_LT((resolved->parameters.offset - sol->parameters.offset).norm(), 1e-6);
+    EXPECT_LT((resolved->parameters.alignment - sol->parameters.alignment).norm(), 1e-9);
   }
 }
 

@@ -5,6 +5,8 @@
 
 #include <fmt/format.h>
 
+#include <cstdio>
+
 #include "core/calibration/coverage.hpp"
 #include "core/calibration/errors.hpp"
 #include "core/procedure/sphere_step.hpp"
@@ -33,7 +35,7 @@ std::optional<Event> tumble(SimSession& s, double max_s = 90.0) {
   return s.run_until_step_ends(max_s);
 }
 
-TEST(MagSphereProcedure, ATumbleEndsAtTheCoverageTargetAndSolvesToTheTruth) {
+TEST(MagSphereProcedure, ATumbleEndsAtTheCoverageTargetWithLiveCoverage) {
   SimSession s = mag_session(51.2, 31);
   const auto end = tumble(s);
   ASSERT_TRUE(completed(end)) << describe(end);
@@ -63,27 +65,44 @@ TEST(MagSphereProcedure, ATumbleEndsAtTheCoverageTargetAndSolvesToTheTruth) {
   EXPECT_LT(first, 40.0);
   EXPECT_GE(last, 50.0);  // the summary has the final map
   EXPECT_TRUE(named_gap);
+}
 
-  calibration::SolveContext ctx;
-  ctx.alignment_reference = *s.model().truth(SensorKind::WrAccel);
-  auto shimmer = s.proc().solve(calibration::Method::Shimmer, ctx);
-  ASSERT_TRUE(shimmer.ok()) << shimmer.error().message;
-  const auto truth = *s.model().truth(SensorKind::Mag);
-  sim::Rng rng(5);
-  EXPECT_LT(sim::vector_errors(shimmer->parameters, truth, 0.49, 300, rng, true).norm_pct.rms, 5.0);
-
-  // Static poses for the dip alignment, then the best estimate.
-  s.motion().clear();  // the hand stops tumbling
-  for (int i = 0; i < 8; ++i) {
-    s.place(s.rng().rotation());
-    const auto pose = s.static_step("pose");
-    ASSERT_TRUE(completed(pose)) << describe(pose);
+// Four devices, each: an auto-ended tumble, 8 static poses, both methods against the truth.
+// Prints the figures docs/calibration.md §10 quotes.
+TEST(MagSphereProcedure, ProcedureRunsMeetTheBestEstimateTargets) {
+  for (uint64_t seed : {31u, 41u, 51u, 61u}) {
+    SimSession s = mag_session(51.2, seed);
+    const auto end = tumble(s);
+    ASSERT_TRUE(completed(end)) << describe(end);
+    const auto& sum = completed(end)->summary;
+    s.motion().clear();  // the hand stops tumbling
+    for (int i = 0; i < 8; ++i) {
+      s.place(s.rng().rotation());
+      const auto pose = s.static_step("pose");
+      ASSERT_TRUE(completed(pose)) << describe(pose);
+    }
+    calibration::SolveContext ctx;
+    ctx.alignment_reference = *s.model().truth(SensorKind::WrAccel);
+    auto shimmer = s.proc().solve(calibration::Method::Shimmer, ctx);
+    auto best = s.proc().solve(calibration::Method::Best, ctx);
+    ASSERT_TRUE(shimmer.ok()) << shimmer.error().message;
+    ASSERT_TRUE(best.ok()) << best.error().message;
+    const auto truth = *s.model().truth(SensorKind::Mag);
+    const auto& env = s.model().environment();
+    sim::Rng rng(5);
+    const double shimmer_norm = sim::vector_errors(shimmer->parameters, truth, 0.49, 300, rng, true).norm_pct.rms;
+    const double shimmer_heading = sim::heading_errors(shimmer->parameters, truth, env, 300, rng).rms;
+    const double best_norm = sim::vector_errors(best->parameters, truth, 0.49, 300, rng, true).norm_pct.rms;
+    const double best_heading = sim::heading_errors(best->parameters, truth, env, 300, rng).rms;
+    std::printf("seed %2u: rotation %.1f s, %.0f %% covered, dip %.1f deg | shimmer |m| %.2f %% heading %.2f deg | "
+                "best |m| %.3f %% heading %.3f deg\n",
+                unsigned(seed), sum.t_end_s - sum.t_begin_s, sum.figure("coverage_pct")->value,
+                sum.figure("dip_deg")->value, shimmer_norm, shimmer_heading, best_norm, best_heading);
+    EXPECT_LT(shimmer_norm, 5.0) << seed;           // as ShimmerMag's tumble tests
+    EXPECT_LT(best_norm, 0.1) << seed;              // the best-estimate targets (calibration.md §0)
+    EXPECT_LT(best_heading, 0.2) << seed;
+    EXPECT_NEAR(sum.figure("dip_deg")->value, env.dip_deg, 2.0) << seed;
   }
-  auto best = s.proc().solve(calibration::Method::Best, ctx);
-  ASSERT_TRUE(best.ok()) << best.error().message;
-  const auto e = sim::vector_errors(best->parameters, truth, 0.49, 300, rng, true);
-  EXPECT_LT(e.norm_pct.rms, 0.1);  // the best-estimate target (calibration.md §0)
-  EXPECT_LT(sim::heading_errors(best->parameters, truth, s.model().environment(), 300, rng).rms, 0.2);
 }
 
 TEST(MagSphereProcedure, AYawOnlyRotationIsRefused) {
