@@ -66,18 +66,26 @@ Result<calibration::CalibrationParameters> parameters_from_json(const json& j) {
   return p;
 }
 
+json figures_to_json(const std::vector<calibration::QualityFigure>& figures) {
+  json out = json::array();
+  for (const auto& q : figures)
+    out.push_back({{"name", q.name}, {"value", q.value}, {"unit", q.unit}, {"description", q.description}});
+  return out;
+}
+
+json warnings_to_json(const std::vector<calibration::Warning>& warnings) {
+  json out = json::array();
+  for (const auto& w : warnings) out.push_back({{"code", w.code}, {"message", w.message}, {"hint", w.hint}});
+  return out;
+}
+
 json solution_to_json(const calibration::Solution& s) {
-  json quality = json::array();
-  for (const auto& q : s.quality)
-    quality.push_back({{"name", q.name}, {"value", q.value}, {"unit", q.unit}, {"description", q.description}});
-  json warnings = json::array();
-  for (const auto& w : s.warnings) warnings.push_back({{"code", w.code}, {"message", w.message}, {"hint", w.hint}});
   json out{{"method", std::string(calibration::method_name(s.method))},
            {"sensor", std::string(sensors::sensor_api_name(s.sensor))},
            {"output_unit", s.output_unit},
            {"parameters", parameters_to_json(s.parameters)},
-           {"quality", quality},
-           {"warnings", warnings}};
+           {"quality", figures_to_json(s.quality)},
+           {"warnings", warnings_to_json(s.warnings)}};
   if (s.uncertainty)
     out["uncertainty"] = {{"offset_sd", vec_json(s.uncertainty->offset_sd)},
                           {"sensitivity_sd", vec_json(s.uncertainty->sensitivity_sd)},

@@ -3,6 +3,7 @@
 // (design.md §5): offset [x, y, z] in counts, sensitivity [x, y, z] in counts per unit,
 // alignment [[row 0], [row 1], [row 2]]. One writer for the CLI, the API and the history.
 #include <nlohmann/json_fwd.hpp>
+#include <vector>
 
 #include "core/calibration/parameters.hpp"
 #include "core/calibration/solution.hpp"
@@ -20,5 +21,8 @@ Result<calibration::CalibrationParameters> parameters_from_json(const nlohmann::
 nlohmann::json solution_to_json(const calibration::Solution& s);
 // {code, message, hint}
 nlohmann::json error_to_json(const Error& e);
+// [{name, value, unit, description}] and [{code, message, hint}], as in a solution.
+nlohmann::json figures_to_json(const std::vector<calibration::QualityFigure>& figures);
+nlohmann::json warnings_to_json(const std::vector<calibration::Warning>& warnings);
 
 }  // namespace shimmercal::formats
