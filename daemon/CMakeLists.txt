@@ -2,3 +2,4 @@
 # executable links them. Add one add_subdirectory line per area.
 add_subdirectory(links)
 add_subdirectory(sim)
+add_subdirectory(devices)

@@ -215,6 +215,28 @@ std::string SensorChip::range_label(const RangeSpec& r) const {
   return fmt::format("±{:g} {}", r.full_scale, full_scale_unit);
 }
 
+std::string SensorChip::allowed_ranges() const {
+  std::string out;
+  for (const auto& r : ranges) out += fmt::format("{}{} (code {})", out.empty() ? "" : ", ", range_label(r), r.code);
+  return out;
+}
+
+Result<const RangeSpec*> SensorChip::select_range(std::optional<double> full_scale, std::optional<int> code) const {
+  const auto what = fmt::format("the {} ({})", sensor_display_name(sensor), chip_name(chip));
+  const auto hint = ranges.size() == 1 ? fmt::format("it has one range: {}", allowed_ranges())
+                                       : fmt::format("use one of: {}", allowed_ranges());
+  if (full_scale.has_value() == code.has_value())
+    return make_error("invalidRange", fmt::format("name the range of {} by its full scale or by its code", what), hint);
+  if (full_scale) {
+    if (const RangeSpec* r = find_full_scale(*full_scale); r) return r;
+    return make_error("invalidRange", fmt::format("{} has no ±{:g} {} range", what, *full_scale, full_scale_unit),
+                      hint);
+  }
+  if (*code >= 0 && *code <= 255)
+    if (const RangeSpec* r = find_code(static_cast<uint8_t>(*code)); r) return r;
+  return make_error("invalidRange", fmt::format("{} has no range code {}", what, *code), hint);
+}
+
 const SensorChip* find_sensor_chip(SensorKind sensor, Chip chip) {
   for (const auto& c : tables().chips)
     if (c.sensor == sensor && c.chip == chip) return &c;

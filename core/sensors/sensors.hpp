@@ -8,6 +8,7 @@
 #include <string_view>
 
 #include "core/calibration/parameters.hpp"
+#include "core/util/error.hpp"
 
 namespace shimmercal::sensors {
 
@@ -78,6 +79,11 @@ struct SensorChip {
   const RangeSpec* find_full_scale(double full_scale) const;
   const RangeSpec& default_range() const { return *find_code(default_code); }
   std::string range_label(const RangeSpec& r) const;  // "±2 g", "±500 deg/s", "±1.3 Ga"
+  // Every range with its code, for messages: "±2 g (code 0), ±4 g (code 2), ...".
+  std::string allowed_ranges() const;
+  // The range a request names by full scale in natural units or by code (one of the two).
+  // Error "invalidRange" saying which ranges the chip has.
+  Result<const RangeSpec*> select_range(std::optional<double> full_scale, std::optional<int> code) const;
 };
 
 // nullptr when the chip has no such sensor (e.g. MPU9150 magnetometer is not calibrated here).

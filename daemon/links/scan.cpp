@@ -18,18 +18,6 @@
 
 namespace shimmercal::links {
 
-std::string_view to_string(CandidateKind kind) {
-  switch (kind) {
-    case CandidateKind::SerialPort:
-      return "serial";
-    case CandidateKind::Rfcomm:
-      return "rfcomm";
-    case CandidateKind::Bluetooth:
-      return "bluetooth";
-  }
-  return "unknown";
-}
-
 namespace {
 
 bool iequals_prefix(std::string_view text, std::string_view prefix) {

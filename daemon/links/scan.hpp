@@ -2,8 +2,8 @@
 // Discovery for devices.scan: serial ports (libserialport), bound rfcomm ttys (a glob of
 // /dev/rfcomm*, which libserialport skips while they are idle) and paired Bluetooth devices
 // from BlueZ over D-Bus. BlueZ is optional: without a system bus or bluetoothd the scan still
-// lists ports and says why Bluetooth devices are missing. Plain structs; the API turns them
-// into JSON.
+// lists ports and says why Bluetooth devices are missing. The results are plain structs of
+// core (core/protocol/discovery.hpp); the API turns them into JSON.
 #include <boost/asio/any_completion_handler.hpp>
 #include <boost/asio/any_io_executor.hpp>
 #include <boost/asio/async_result.hpp>
@@ -13,32 +13,13 @@
 #include <string_view>
 #include <vector>
 
+#include "core/protocol/discovery.hpp"
+
 namespace shimmercal::links {
 
-enum class CandidateKind : uint8_t {
-  SerialPort,  // a port libserialport lists (USB adapters, UARTs, connected rfcomm ttys)
-  Rfcomm,      // /dev/rfcommN: an rfcomm tty bound to a Bluetooth address
-  Bluetooth,   // a device paired in BlueZ, reached with an RFCOMM socket
-};
-
-std::string_view to_string(CandidateKind kind);  // "serial", "rfcomm", "bluetooth"
-
-struct ScanCandidate {
-  std::string uri;          // what devices.add takes: a device path or bt://ADDRESS
-  CandidateKind kind = CandidateKind::SerialPort;
-  std::string description;  // one line for people
-  std::string bt_address;   // "00:06:66:42:24:18" when known, else empty
-  std::string name;         // the Bluetooth name when known (BlueZ), else empty
-  bool paired = false;      // BlueZ lists the address as paired
-  bool likely_shimmer = false;
-};
-
-struct ScanResult {
-  std::vector<ScanCandidate> ports;  // serial ports, then rfcomm ttys, then Bluetooth devices
-  bool bluez_available = false;
-  std::string bluez_message;  // what BlueZ said, or why it could not be asked
-  std::string serial_message; // set when libserialport could not list ports
-};
+using protocol::CandidateKind;
+using protocol::ScanCandidate;
+using protocol::ScanResult;
 
 struct ScanOptions {
   bool list_serial_ports = true;       // ask libserialport

@@ -34,3 +34,8 @@ add_dependencies(cli_tests shimmercal)
 shimmercal_integration_test(shimmer_sim_test SOURCES shimmer_sim_test.cpp LIBS nlohmann_json::nlohmann_json TIMEOUT 120)
 add_dependencies(shimmer_sim_test shimmer-sim)
 target_compile_definitions(shimmer_sim_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
+
+# devices: the device manager and its connections against the real shimmer-sim (pty and TCP).
+shimmercal_integration_test(devices_test SOURCES devices_test.cpp LIBS shimmercal_devices TIMEOUT 240)
+add_dependencies(devices_test shimmer-sim)
+target_compile_definitions(devices_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
