@@ -11,7 +11,7 @@ gtest_discover_tests(unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABE
 file(GLOB DAEMON_UNIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/daemon/*.cpp)
 if(DAEMON_UNIT_SOURCES)
   add_executable(daemon_unit_tests ${DAEMON_UNIT_SOURCES})
-  target_link_libraries(daemon_unit_tests PRIVATE shimmercal_links GTest::gtest_main shimmercal_warnings)
+  target_link_libraries(daemon_unit_tests PRIVATE shimmercal_links shimmercal_devices GTest::gtest_main shimmercal_warnings)
   gtest_discover_tests(daemon_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60 LABELS unit)
 endif()
 

@@ -6,12 +6,12 @@
 
 #include <atomic>
 #include <chrono>
-#include <ctime>
 #include <map>
 #include <mutex>
 #include <vector>
 
 #include "core/protocol/device_uri.hpp"
+#include "core/util/iso_time.hpp"
 #include "daemon/devices/registry.hpp"
 #include "daemon/devices/subscriber_list.hpp"
 
@@ -21,15 +21,7 @@ namespace asio = boost::asio;
 
 namespace {
 
-std::string now_iso() {
-  const auto t = std::chrono::system_clock::now();
-  const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(t.time_since_epoch()).count();
-  const std::time_t seconds = static_cast<std::time_t>(ms / 1000);
-  std::tm tm{};
-  gmtime_r(&seconds, &tm);
-  return fmt::format("{:04}-{:02}-{:02}T{:02}:{:02}:{:02}.{:03}Z", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday,
-                     tm.tm_hour, tm.tm_min, tm.tm_sec, static_cast<int>(ms % 1000));
-}
+std::string now_iso() { return iso8601_utc(std::chrono::system_clock::now()); }
 
 std::string describe(const api::Caller& c) {
   return c.is_internal() ? std::string("the daemon") : fmt::format("client {} ({})", c.client_id, c.peer);

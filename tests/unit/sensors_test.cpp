@@ -140,6 +140,30 @@ TEST(SensorTables, RangeLabels) {
   EXPECT_EQ(g->range_label(g->default_range()), "±500 deg/s");
 }
 
+TEST(SensorTables, RangesAreSelectedByFullScaleOrCode) {
+  const SensorChip* ahtr = find_sensor_chip(SensorKind::WrAccel, Chip::LSM303AHTR);
+  ASSERT_NE(ahtr, nullptr);
+  auto by_scale = ahtr->select_range(16.0, std::nullopt);
+  ASSERT_TRUE(by_scale);
+  EXPECT_EQ((*by_scale)->code, 1);  // the AHTR's 16 g is config value 1
+  auto by_code = ahtr->select_range(std::nullopt, 2);
+  ASSERT_TRUE(by_code);
+  EXPECT_DOUBLE_EQ((*by_code)->full_scale, 4.0);
+  auto bad = ahtr->select_range(6.0, std::nullopt);
+  ASSERT_FALSE(bad);
+  EXPECT_EQ(bad.error().code, "invalidRange");
+  EXPECT_NE(bad.error().message.find("no ±6 g range"), std::string::npos) << bad.error().message;
+  EXPECT_EQ(bad.error().hint, "use one of: ±2 g (code 0), ±4 g (code 2), ±8 g (code 3), ±16 g (code 1)");
+  EXPECT_FALSE(ahtr->select_range(std::nullopt, 7));
+  EXPECT_FALSE(ahtr->select_range(2.0, 0));           // both
+  EXPECT_FALSE(ahtr->select_range(std::nullopt, std::nullopt));  // neither
+  const SensorChip* kx = find_sensor_chip(SensorKind::LnAccel, Chip::KXRB5_2042);
+  ASSERT_NE(kx, nullptr);
+  auto fixed = kx->select_range(8.0, std::nullopt);
+  ASSERT_FALSE(fixed);
+  EXPECT_EQ(fixed.error().hint, "it has one range: ±2 g (code 0)");
+}
+
 TEST(SensorNames, RoundTrip) {
   for (SensorKind s : kAllSensorKinds) EXPECT_EQ(parse_sensor_kind(sensor_api_name(s)), s);
   EXPECT_EQ(parse_sensor_kind("accel"), SensorKind::LnAccel);
