@@ -399,7 +399,6 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
     last_rx = Clock::now();
     parser.feed(bytes, [this](const protocol::ParserEvent& e) { on_parser_event(e); });
     deliver_batch();
-    publish_counters();
   }
 
   void complete(Result<Reply> r) {
@@ -1053,6 +1052,7 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
 
   void tick() {
     const auto now = Clock::now();
+    publish_counters();  // snapshots see counters at most one tick old
     if (state == DeviceState::Streaming && link && !in_flight && now - last_rx > opt.silence_timeout) {
       on_link_lost(make_error(std::string(links::codes::kLinkClosed),
                               fmt::format("no data for {:g} s while streaming", double(opt.silence_timeout.count()) / 1000),

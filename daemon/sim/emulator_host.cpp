@@ -403,7 +403,11 @@ struct EmulatorHost::Impl {
            {"streaming", s.dev->streaming()},
            {"rate_hz", s.dev->sampling_rate_hz()},
            {"time_s", s.dev->time_s()},
-           {"idle", s.dev->motion().idle()}};
+           {"idle", s.dev->motion().idle()},
+           // The device clock (32768 Hz; sample timestamps are its low 16 or 24 bits) and the
+           // host's CLOCK_MONOTONIC when it had that value, so a client can tell how old a sample is.
+           {"clock_ticks", uint64_t(s.dev->clock_ticks())},
+           {"clock_steady_ns", std::chrono::duration_cast<std::chrono::nanoseconds>(s.last_tick.time_since_epoch()).count()}};
     j["pty"] = s.master ? json(s.pty_path) : json(nullptr);
     j["ptyLink"] = s.pty_link.empty() ? json(nullptr) : json(s.pty_link);
     j["tcpPort"] = s.tcp_port ? json(*s.tcp_port) : json(nullptr);
