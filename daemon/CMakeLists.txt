@@ -2,6 +2,7 @@
 # executable links them. Add one add_subdirectory line per area.
 add_subdirectory(links)
 add_subdirectory(sim)
+add_subdirectory(devices)
 add_subdirectory(server)
 
 include(GNUInstallDirs)

@@ -37,3 +37,8 @@ target_compile_definitions(shimmer_sim_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_F
 shimmercal_integration_test(server_test SOURCES server_test.cpp
   LIBS Boost::headers nlohmann_json::nlohmann_json Threads::Threads TIMEOUT 120)
 add_dependencies(server_test shimmercald)
+
+# devices: the device manager and its connections against the real shimmer-sim (pty and TCP).
+shimmercal_integration_test(devices_test SOURCES devices_test.cpp LIBS shimmercal_devices TIMEOUT 240)
+add_dependencies(devices_test shimmer-sim)
+target_compile_definitions(devices_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
