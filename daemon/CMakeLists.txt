@@ -3,6 +3,7 @@
 add_subdirectory(links)
 add_subdirectory(sim)
 add_subdirectory(devices)
+add_subdirectory(calibration)
 add_subdirectory(server)
 
 include(GNUInstallDirs)

@@ -3,6 +3,7 @@
 # and device_manager only.
 add_library(shimmercal_devices STATIC
   registry.cpp
+  state_files.cpp
   device_connection.cpp
   device_manager.cpp)
 target_link_libraries(shimmercal_devices

@@ -1,11 +1,5 @@
 #include "daemon/devices/registry.hpp"
 
-#include <fcntl.h>
-#include <unistd.h>
-
-#include <cerrno>
-#include <cstring>
-#include <ctime>
 #include <filesystem>
 #include <fmt/format.h>
 #include <fstream>
@@ -14,6 +8,7 @@
 #include <sstream>
 
 #include "core/protocol/device_uri.hpp"
+#include "daemon/devices/state_files.hpp"
 
 namespace shimmercal::devices {
 namespace {
@@ -25,15 +20,6 @@ Error invalid(std::string what) {
   return make_error("invalidRegistry", std::move(what), "the file was kept aside; add the devices again");
 }
 
-// A file-name-safe UTC time: 20261213T204501Z.
-std::string compact_utc_now() {
-  const std::time_t now = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&now, &tm);
-  return fmt::format("{:04}{:02}{:02}T{:02}{:02}{:02}Z", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday, tm.tm_hour,
-                     tm.tm_min, tm.tm_sec);
-}
-
 // Renames `file` to `file.<tag>-<time>` (with a counter if that exists) and says where.
 std::string keep_aside(const fs::path& file, const std::string& tag) {
   fs::path target = file.string() + "." + tag + "-" + compact_utc_now();
@@ -43,19 +29,6 @@ std::string keep_aside(const fs::path& file, const std::string& tag) {
   fs::rename(file, target, ec);
   if (ec) return fmt::format("it could not be moved aside ({}); it stays as {}", ec.message(), file.string());
   return fmt::format("kept as {}", target.string());
-}
-
-Result<void> write_all(int fd, const std::string& text) {
-  std::size_t done = 0;
-  while (done < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      return make_error("registryWriteFailed", std::string("write: ") + std::strerror(errno));
-    }
-    done += std::size_t(n);
-  }
-  return {};
 }
 
 }  // namespace
@@ -143,31 +116,7 @@ RegistryFile::Loaded RegistryFile::load() const {
 
 Result<void> RegistryFile::save(const std::vector<api::DeviceRecord>& records) const {
   if (path_.empty()) return {};
-  const std::string tmp = path_ + ".tmp";
-  const std::string text = registry_to_json(records);
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0)
-    return make_error("registryWriteFailed", fmt::format("cannot write {}: {}", tmp, std::strerror(errno)),
-                      "check that the state directory is writable");
-  auto written = write_all(fd, text);
-  if (written && ::fsync(fd) != 0) written = make_error("registryWriteFailed", std::string("fsync: ") + std::strerror(errno));
-  ::close(fd);
-  if (!written) {
-    ::unlink(tmp.c_str());
-    return make_error("registryWriteFailed", fmt::format("cannot write {}: {}", tmp, written.error().message),
-                      "check the free space of the state directory");
-  }
-  if (::rename(tmp.c_str(), path_.c_str()) != 0) {
-    const std::string why = std::strerror(errno);
-    ::unlink(tmp.c_str());
-    return make_error("registryWriteFailed", fmt::format("cannot replace {}: {}", path_, why));
-  }
-  // The rename is durable once the directory entry is.
-  if (const int dfd = ::open(dir_.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC); dfd >= 0) {
-    ::fsync(dfd);
-    ::close(dfd);
-  }
-  return {};
+  return write_file_atomically(path_, registry_to_json(records), "registryWriteFailed");
 }
 
 }  // namespace shimmercal::devices

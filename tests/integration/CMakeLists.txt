@@ -42,3 +42,9 @@ add_dependencies(server_test shimmercald)
 shimmercal_integration_test(devices_test SOURCES devices_test.cpp LIBS shimmercal_devices TIMEOUT 240)
 add_dependencies(devices_test shimmer-sim)
 target_compile_definitions(devices_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
+
+# calibration: the calibration service and its methods, in process, on the device manager and
+# the real shimmer-sim (--fast pacing), driven through the JSON-RPC dispatcher.
+shimmercal_integration_test(calibration_test SOURCES calibration_test.cpp LIBS shimmercal_calibration TIMEOUT 300)
+add_dependencies(calibration_test shimmer-sim)
+target_compile_definitions(calibration_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")

@@ -1,0 +1,439 @@
+#include "api/calibration_methods.hpp"
+
+#include <fmt/format.h>
+
+#include <memory>
+
+#include "core/calibration/errors.hpp"
+#include "core/calibration/run.hpp"
+#include "core/formats/solution_json.hpp"
+
+namespace shimmercal::api {
+namespace {
+
+using nlohmann::json;
+
+Schema device_schema() { return Schema::string().min_length(1).describe("device id (devices.list)"); }
+Schema sensor_schema() {
+  return Schema::string().one_of({"lnAccel", "wrAccel", "gyro", "mag"}).describe("the sensor being calibrated");
+}
+Schema step_schema() {
+  std::vector<std::string> names(std::begin(calibration::kStepNames), std::end(calibration::kStepNames));
+  return Schema::string().one_of(std::move(names)).describe(
+      "x+ x- y+ y- z+ z- pose (accelerometers), stationary rotate-x rotate-y rotate-z multi-pose (gyro), "
+      "rotate-xyz pose (mag)");
+}
+Schema document() { return Schema::object({}).allow_other_fields(); }
+
+SensorKind sensor_of(const json& p) { return *sensors::parse_sensor_kind(p["sensor"].get<std::string>()); }
+
+void reply(const Responder& respond, Result<json> r) {
+  if (r) respond.result(std::move(*r));
+  else respond.error(r.error());
+}
+
+// Errors every calibration method may return, besides those of its own.
+std::vector<std::string> run_errors(std::vector<std::string> more) {
+  std::vector<std::string> e = {"deviceNotFound", "deviceBusy", "runNotFound"};
+  e.insert(e.end(), more.begin(), more.end());
+  return e;
+}
+
+const sensors::SensorChip* chip_of(const DeviceSnapshot& s, SensorKind sensor) {
+  if (!s.description) return nullptr;
+  const auto chip = s.description->chips.of(sensor);
+  return chip ? sensors::find_sensor_chip(sensor, *chip) : nullptr;
+}
+
+json range_json(const sensors::SensorChip* chip, uint8_t code) {
+  json r = {{"code", code}};
+  if (const auto* spec = chip ? chip->find_code(code) : nullptr) {
+    r["full_scale"] = spec->full_scale;
+    r["label"] = chip->range_label(*spec);
+  }
+  return r;
+}
+
+std::optional<RangeRequest> range_request(const json& p) {
+  if (p.contains("range")) return RangeRequest{p["range"].get<double>(), std::nullopt};
+  if (p.contains("range_code")) return RangeRequest{std::nullopt, p["range_code"].get<int>()};
+  return std::nullopt;
+}
+
+const protocol::StoredCalibration* stored(const DeviceSnapshot& s, SensorKind sensor, uint8_t code) {
+  for (const auto& c : s.calibration)
+    if (c.sensor == sensor && c.range_code == code) return &c;
+  return nullptr;
+}
+
+// params.get: one entry per sensor of the device (or the one asked for) at the asked or
+// current range.
+Result<json> parameters_document(const DeviceSnapshot& snap, const std::vector<AppParameters>& app,
+                                 const std::string& source, const json& p) {
+  if (!snap.description) {
+    return make_error("notConnected", fmt::format("the hardware of {} is not known yet", snap.record.id),
+                      "connect the device once (device.connect)");
+  }
+  std::optional<SensorKind> only;
+  if (p.contains("sensor")) only = sensor_of(p);
+  const auto request = range_request(p);
+  json entries = json::array();
+  for (const SensorKind sensor : {SensorKind::LnAccel, SensorKind::WrAccel, SensorKind::Gyro, SensorKind::Mag}) {
+    if (only && *only != sensor) continue;
+    const auto* chip = chip_of(snap, sensor);
+    if (!chip) {
+      if (only) {
+        return make_error("sensorNotAvailable",
+                          fmt::format("{} has no {}", snap.record.id, sensors::sensor_display_name(sensor)));
+      }
+      continue;
+    }
+    uint8_t code = snap.ranges[std::size_t(sensor)].value_or(chip->default_code);
+    if (request) {
+      auto spec = chip->select_range(request->full_scale, request->code);
+      if (!spec) return spec.error();
+      code = (*spec)->code;
+    }
+    const auto* on_device = stored(snap, sensor, code);
+    const AppParameters* in_app = nullptr;
+    for (const auto& a : app)
+      if (a.sensor == sensor && a.range_code == code) in_app = &a;
+    json e = {{"sensor", sensors::sensor_api_name(sensor)},
+              {"chip", sensors::chip_name(chip->chip)},
+              {"range", range_json(chip, code)}};
+    if (source == "defaults") {
+      e["parameters"] = formats::parameters_to_json(chip->find_code(code)->defaults);
+      e["origin"] = "datasheet";
+    } else if (source == "device") {
+      if (!on_device) {
+        e["parameters"] = nullptr;
+        e["origin"] = "unknown";
+        e["note"] = "this firmware keeps one calibration per sensor; only the range current at the last read is known";
+      } else {
+        e["parameters"] = formats::parameters_to_json(on_device->parameters);
+        e["origin"] = on_device->source == protocol::ParameterSource::Stored ? "stored" : "datasheet";
+      }
+    } else {
+      // The application column starts with what the device holds (the manual's behaviour).
+      if (in_app) {
+        e["parameters"] = formats::parameters_to_json(in_app->parameters);
+        e["origin"] = in_app->origin;
+        e["output_unit"] = in_app->output_unit;
+        e["set_at"] = in_app->set_at;
+        if (!in_app->run.empty()) e["run"] = in_app->run;
+        if (in_app->history_id) e["history_id"] = *in_app->history_id;
+      } else if (on_device) {
+        e["parameters"] = formats::parameters_to_json(on_device->parameters);
+        e["origin"] = "device";
+      } else {
+        e["parameters"] = formats::parameters_to_json(chip->find_code(code)->defaults);
+        e["origin"] = "datasheet";
+      }
+      // The manual's blue display: app and device differ (unknown device values differ).
+      e["differs_from_device"] = in_app && (!on_device || !(on_device->parameters == in_app->parameters));
+    }
+    entries.push_back(std::move(e));
+  }
+  return json{{"device", snap.record.id}, {"source", source}, {"sensors", std::move(entries)}};
+}
+
+// params.writeToDevice: one write after the other (the device takes one command at a time).
+struct WriteChain {
+  WriteChain(DeviceService& d, std::string dev, Caller c, Responder r)
+      : devices(d), device(std::move(dev)), caller(std::move(c)), respond(std::move(r)) {}
+  DeviceService& devices;
+  std::string device;
+  Caller caller;
+  Responder respond;
+  std::vector<AppParameters> writes;
+  json written = json::array();
+  json skipped = json::array();
+
+  static void step(const std::shared_ptr<WriteChain>& self, std::size_t i) {
+    if (i == self->writes.size()) {
+      self->respond.result({{"device", self->device}, {"written", self->written}, {"skipped", self->skipped}});
+      return;
+    }
+    const AppParameters& a = self->writes[i];
+    ParameterWrite w{a.sensor, RangeRequest{std::nullopt, a.range_code}, a.parameters};
+    self->devices.write_parameters(self->device, w, self->caller, [self, i](Result<WriteReport> r) {
+      if (!r) {
+        Error e = r.error();
+        if (!self->written.empty()) e.message += fmt::format(" ({} written before the failure)", self->written.size());
+        self->respond.error(e);
+        return;
+      }
+      self->written.push_back({{"sensor", sensors::sensor_api_name(r->stored.sensor)},
+                               {"range_code", r->stored.range_code},
+                               {"method", r->method},
+                               {"parameters", formats::parameters_to_json(r->stored.parameters)}});
+      step(self, i + 1);
+    });
+  }
+};
+
+}  // namespace
+
+Caller caller_of(const std::shared_ptr<ClientSession>& client) {
+  if (!client) return Caller::internal();
+  return Caller{client->client_id(), client->peer(), std::weak_ptr<const void>(client)};
+}
+
+void register_calibration_methods(MethodTable& table, CalibrationService& calibration) {
+  const auto device_and_sensor = [] {
+    return std::vector<Field>{required_field("device", device_schema()), required_field("sensor", sensor_schema())};
+  };
+  const auto with = [&](std::vector<Field> more) {
+    auto f = device_and_sensor();
+    f.insert(f.end(), more.begin(), more.end());
+    return Schema::object(std::move(f));
+  };
+
+  table.add(MethodSpec{
+      .name = "calibration.start",
+      .summary = "Starts a calibration run of one sensor of a device, at the sensor's current range.",
+      .description =
+          "The device must be connected; streaming is started if it is not. The run holds the device for this "
+          "client (others get deviceBusy) and is bound to the current range: a range change aborts it "
+          "(rangeChanged). Starting again replaces the previous run of that sensor. Progress goes out as `event` "
+          "notifications (stepStarted, stepProgress, stepCompleted, stepFailed, solutionReady, runAborted) on the "
+          "events topics. Returns the run's status (as calibration.status).",
+      .params = Schema::object(device_and_sensor()),
+      .result = document(),
+      .errors = run_errors({"notConnected", "sensorNotAvailable", "unsupportedSensor", "linkFailed"}),
+      .requires_auth = true,
+      .needs_notifications = false,
+      .handler =
+          [&calibration](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
+            calibration.start(p["device"].get<std::string>(), sensor_of(p), caller_of(client),
+                              [respond](Result<json> r) { reply(respond, std::move(r)); });
+          },
+  });
+  table.add(MethodSpec{
+      .name = "calibration.beginStep",
+      .summary = "Begins a step. A static step replies when it ends (bounded by timeout_s); a rotation at once.",
+      .description =
+          "Static steps (faces, pose, stationary) wait until the device is still, capture their window and reply "
+          "{step, completed: true, summary}; a failure is the error of the step (wrongFace naming the face up, "
+          "deviceMoved, linkLost, ...). With wait=false the reply comes at once and the outcome arrives as an "
+          "event. Rotations (rotate-x|y|z, multi-pose, rotate-xyz) reply {step, completed: false, instruction}; "
+          "they end with calibration.endStep or by themselves (stepCompleted event).",
+      .params = with({
+          required_field("step", step_schema()),
+          optional_field("wait", Schema::boolean().describe("static steps: reply when the step ends"), true),
+          optional_field("timeout_s",
+                         Schema::number().minimum(1).maximum(3600).describe(
+                             "static steps with wait: wall-clock bound, then the step fails with stepTimeout"),
+                         120),
+      }),
+      .result = document(),
+      .errors = run_errors({"unknownStep", "stepInProgress", "notStreaming", "linkLost", "wrongFace", "deviceMoved",
+                            "stepTimeout", "sensorNotStreaming", "rangeChanged", "runAborted"}),
+      .requires_auth = true,
+      .needs_notifications = false,
+      .handler =
+          [&calibration](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
+            StepWait wait{p["wait"].get<bool>(), p["timeout_s"].get<double>()};
+            calibration.begin_step(p["device"].get<std::string>(), sensor_of(p), p["step"].get<std::string>(), wait,
+                                   caller_of(client), [respond](Result<json> r) { reply(respond, std::move(r)); });
+          },
+  });
+  table.add(MethodSpec{
+      .name = "calibration.endStep",
+      .summary = "Ends the rotation in progress; replies with its summary or the error that failed it.",
+      .description = "A turn of less than the full circle fails with insufficientRotation, a magnetometer rotation "
+                     "that did not cover the sphere with poorCoverage; the run keeps its completed steps.",
+      .params = with({required_field("step", step_schema())}),
+      .result = document(),
+      .errors = run_errors({"stepOutOfOrder", "insufficientRotation", "excessiveRotation", "poorCoverage",
+                            "tooFewPoses", "insufficientData"}),
+      .requires_auth = true,
+      .needs_notifications = false,
+      .handler =
+          [&calibration](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
+            reply(respond, calibration.end_step(p["device"].get<std::string>(), sensor_of(p),
+                                                p["step"].get<std::string>(), caller_of(client)));
+          },
+  });
+  table.add(MethodSpec{
+      .name = "calibration.status",
+      .summary = "The run of (device, sensor): range, steps done and pending, the step in progress, the solution.",
+      .description = "Anyone may read it; it does not take the device.",
+      .params = Schema::object(device_and_sensor()),
+      .result = document(),
+      .errors = {"deviceNotFound", "runNotFound"},
+      .requires_auth = true,
+      .needs_notifications = false,
+      .handler =
+          [&calibration](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
+            reply(respond, calibration.status(p["device"].get<std::string>(), sensor_of(p)));
+          },
+  });
+  table.add(MethodSpec{
+      .name = "calibration.solve",
+      .summary = "Solves the run: parameters (manual units), quality figures and warnings.",
+      .description =
+          "method: `shimmer` (the manual's procedure) or `best` (best estimate, the default). The parameters "
+          "become the application's parameters of that sensor at the run's range (params.get source app); "
+          "params.writeToDevice stores them. The run is kept as a recording in the state directory and in the "
+          "history.",
+      .params = with({optional_field("method", Schema::string().one_of({"shimmer", "best"}), "best")}),
+      .result = document(),
+      .errors = run_errors({"stepInProgress", "missingFace", "missingTurn", "missingStep", "insufficientData",
+                            "degenerateData", "singularMatrix", "saturated", "methodUnavailable"}),
+      .requires_auth = true,
+      .needs_notifications = false,
+      .handler =
+          [&calibration](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
+            const auto method = *calibration::parse_method(p["method"].get<std::string>());
+            reply(respond, calibration.solve(p["device"].get<std::string>(), sensor_of(p), method, caller_of(client)));
+          },
+  });
+  table.add(MethodSpec{
+      .name = "calibration.abort",
+      .summary = "Ends the run (the step in progress fails with runAborted); its recording is kept.",
+      .description = {},
+      .params = Schema::object(device_and_sensor()),
+      .result = document(),
+      .errors = run_errors({}),
+      .requires_auth = true,
+      .needs_notifications = false,
+      .handler =
+          [&calibration](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
+            reply(respond, calibration.abort(p["device"].get<std::string>(), sensor_of(p), caller_of(client)));
+          },
+  });
+}
+
+void register_parameter_methods(MethodTable& table, DeviceService& devices, CalibrationService& calibration) {
+  const auto range_fields = [] {
+    return std::vector<Field>{
+        optional_field("range", Schema::number().exclusive_minimum(0).describe("full scale: 2 (g), 500 (deg/s), 1.3 (Ga)")),
+        optional_field("range_code", Schema::integer().minimum(0).maximum(255).describe("or the chip's range code")),
+    };
+  };
+  auto get_fields = std::vector<Field>{
+      required_field("device", device_schema()),
+      optional_field("sensor", sensor_schema()),
+      optional_field("source", Schema::string().one_of({"app", "device", "defaults"}), "app"),
+  };
+  for (auto& f : range_fields()) get_fields.push_back(std::move(f));
+  table.add(MethodSpec{
+      .name = "params.get",
+      .summary = "Parameters of every sensor (or one) at the current (or given) range: app, device or defaults.",
+      .description =
+          "source app: what the application holds (a solved run, manual entry, or else the device's values), "
+          "with differs_from_device when it is not what the device stores (the manual's blue display). "
+          "source device: the calibration memory as last read. source defaults: the datasheet values.",
+      .params = Schema::object(std::move(get_fields)),
+      .result = document(),
+      .errors = {"deviceNotFound", "notConnected", "sensorNotAvailable", "invalidRange"},
+      .requires_auth = true,
+      .needs_notifications = false,
+      .handler =
+          [&devices, &calibration](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
+            const std::string device = p["device"].get<std::string>();
+            auto snap = devices.get(device);
+            if (!snap) return respond.error(snap.error());
+            reply(respond, parameters_document(*snap, calibration.app_parameters(device),
+                                               p["source"].get<std::string>(), p));
+          },
+  });
+  auto set_fields = std::vector<Field>{
+      required_field("device", device_schema()),
+      required_field("sensor", sensor_schema()),
+      required_field("parameters",
+                     Schema::object({
+                         required_field("offset", Schema::array(Schema::number()).max_items(3).describe("counts")),
+                         required_field("sensitivity",
+                                        Schema::array(Schema::number()).max_items(3).describe("counts per unit")),
+                         required_field("alignment",
+                                        Schema::array(Schema::array(Schema::number()).max_items(3)).max_items(3)
+                                            .describe("rows: sensor axes in the case frame")),
+                     })),
+  };
+  for (auto& f : range_fields()) set_fields.push_back(std::move(f));
+  table.add(MethodSpec{
+      .name = "params.set",
+      .summary = "Manual entry of one sensor's parameters at a range (the current one by default) into the app.",
+      .description = "The manual's Appendix IV route. Values are validated (finite, non-zero sensitivities, an "
+                     "invertible alignment, a range the chip has); nothing is written to the device until "
+                     "params.writeToDevice.",
+      .params = Schema::object(std::move(set_fields)),
+      .result = document(),
+      .errors = {"deviceNotFound", "deviceBusy", "notConnected", "sensorNotAvailable", "invalidRange",
+                 "invalidParameters"},
+      .requires_auth = true,
+      .needs_notifications = false,
+      .handler =
+          [&devices, &calibration](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
+            const std::string device = p["device"].get<std::string>();
+            auto parameters = formats::parameters_from_json(p["parameters"]);
+            if (!parameters) {
+              return respond.error(Error{calibration::codes::kInvalidParameters, parameters.error().message,
+                                         "give offset [x,y,z], sensitivity [x,y,z] (non-zero) and a 3x3 alignment"});
+            }
+            auto set = calibration.set_app_parameters(device, sensor_of(p), range_request(p), *parameters,
+                                                      caller_of(client));
+            if (!set) return respond.error(set.error());
+            auto snap = devices.get(device);
+            if (!snap) return respond.error(snap.error());
+            json q = {{"sensor", p["sensor"]}, {"range_code", set->range_code}};
+            reply(respond, parameters_document(*snap, calibration.app_parameters(device), "app", q));
+          },
+  });
+  table.add(MethodSpec{
+      .name = "params.writeToDevice",
+      .summary = "Writes the application's parameters (all sensors, or those named) to the device, with read-back.",
+      .description =
+          "Writes every app parameter set at the sensor's current range (every range on firmware with a "
+          "calibration dump). Sensors without app parameters are skipped and listed. Stops at the first failure "
+          "(writeVerifyFailed when the read-back differs); what was written before stays written.",
+      .params = Schema::object({
+          required_field("device", device_schema()),
+          optional_field("sensors", Schema::array(sensor_schema()).max_items(4)),
+      }),
+      .result = document(),
+      .errors = {"deviceNotFound", "deviceBusy", "notConnected", "writeVerifyFailed", "parameterOutOfRange",
+                 "deviceTimeout"},
+      .requires_auth = true,
+      .needs_notifications = false,
+      .handler =
+          [&devices, &calibration](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
+            const std::string device = p["device"].get<std::string>();
+            auto snap = devices.get(device);
+            if (!snap) return respond.error(snap.error());
+            std::vector<SensorKind> wanted;
+            if (p.contains("sensors")) {
+              for (const auto& s : p["sensors"]) wanted.push_back(*sensors::parse_sensor_kind(s.get<std::string>()));
+            } else {
+              wanted = {SensorKind::LnAccel, SensorKind::WrAccel, SensorKind::Gyro, SensorKind::Mag};
+            }
+            auto plan = std::make_shared<WriteChain>(devices, device, caller_of(client), respond);
+            const auto app = calibration.app_parameters(device);
+            for (const SensorKind sensor : wanted) {
+              const auto current = snap->ranges[std::size_t(sensor)];
+              bool any = false;
+              for (const auto& a : app) {
+                if (a.sensor != sensor) continue;
+                if (!snap->calibration_per_range && current && a.range_code != *current) {
+                  plan->skipped.push_back({{"sensor", sensors::sensor_api_name(sensor)},
+                                           {"range", range_json(chip_of(*snap, sensor), a.range_code)},
+                                           {"reason", "this firmware stores the current range only; select the "
+                                                      "range (device.configure) and write again"}});
+                  continue;
+                }
+                plan->writes.push_back(a);
+                any = true;
+              }
+              if (!any && chip_of(*snap, sensor)) {
+                plan->skipped.push_back({{"sensor", sensors::sensor_api_name(sensor)},
+                                         {"reason", "no application parameters (calibrate or params.set first)"}});
+              }
+            }
+            WriteChain::step(plan, 0);
+          },
+  });
+}
+
+}  // namespace shimmercal::api

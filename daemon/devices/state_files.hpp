@@ -1,0 +1,18 @@
+#pragma once
+// Files of the state directory (registry, app parameters, run recordings): written
+// atomically, so a crash or power loss leaves either the old or the new file, never half of
+// one: a temporary file beside the target, fsync, rename over the target, fsync of the
+// directory.
+#include <string>
+
+#include "core/util/error.hpp"
+
+namespace shimmercal::devices {
+
+// Writes `text` to `path` atomically. Errors carry `error_code` and say what failed.
+Result<void> write_file_atomically(const std::string& path, const std::string& text, const char* error_code);
+
+// A file-name-safe UTC time: 20261213T204501Z.
+std::string compact_utc_now();
+
+}  // namespace shimmercal::devices
