@@ -1,5 +1,8 @@
 #include "core/protocol/inquiry.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 #include <fmt/format.h>
 
 namespace shimmercal::protocol {
@@ -33,6 +36,30 @@ std::array<uint8_t, 4> Shimmer3Config::encode() const {
   b[3] = static_cast<uint8_t>(((mpu_accel_range & 0x3) << 6) | ((pressure_oversampling & 0x3) << 4) |
                               ((gsr_range & 0x7) << 1) | (expansion_power ? 0x1 : 0));
   return b;
+}
+
+Shimmer3Config with_chip_rates_for(Shimmer3Config c, const sensors::ChipSet& chips, double rate_hz) {
+  using sensors::Chip;
+  // LSM303DLHC ODR codes (normal mode): 1 Hz .. 1344 Hz; magnetometer 0.75 Hz .. 220 Hz.
+  struct Code {
+    uint8_t code;
+    double hz;
+  };
+  static constexpr Code kDlhcAccel[] = {{1, 1}, {2, 10}, {3, 25}, {4, 50}, {5, 100}, {6, 200}, {7, 400}, {9, 1344}};
+  static constexpr Code kDlhcMag[] = {{0, 0.75}, {1, 1.5}, {2, 3}, {3, 7.5}, {4, 15}, {5, 30}, {6, 75}, {7, 220}};
+  const auto slowest_enough = [rate_hz](std::span<const Code> codes) {
+    for (const auto& k : codes)
+      if (k.hz >= rate_hz) return k.code;
+    return codes.back().code;
+  };
+  if (chips.wr_accel == Chip::LSM303DLHC) c.wr_accel_rate = slowest_enough(kDlhcAccel);
+  if (chips.mag == Chip::LSM303DLHC) c.mag_rate = slowest_enough(kDlhcMag);
+  if (chips.gyro == Chip::MPU9150 || chips.gyro == Chip::MPU9250) {
+    // rate = 8000 / (1 + divider)
+    const double divider = std::floor(8000.0 / std::max(rate_hz, 1.0)) - 1.0;
+    c.mpu_rate_divider = static_cast<uint8_t>(std::clamp(divider, 0.0, 255.0));
+  }
+  return c;
 }
 
 double shimmer3_rate_hz(uint16_t ticks) { return ticks == 0 ? 0.0 : kShimmer3ClockHz / ticks; }

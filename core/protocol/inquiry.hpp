@@ -40,6 +40,12 @@ struct Shimmer3Config {
   bool operator==(const Shimmer3Config&) const = default;
 };
 
+// The chips' own output rates for a sampling rate, as the official host sets them: for each
+// chip the slowest output rate that is not below the sampling rate (LSM303DLHC accelerometer
+// and magnetometer ODR codes, MPU9150/9250 divider of 8 kHz), so no sample repeats the one
+// before. Fields of chips whose rate codes are not known (LSM303AHTR) are left as they are.
+Shimmer3Config with_chip_rates_for(Shimmer3Config config, const sensors::ChipSet& chips, double rate_hz);
+
 struct Inquiry {
   sensors::Hardware hardware = sensors::Hardware::Shimmer3;
   uint16_t rate_raw = 0;                // Shimmer3 ticks, Shimmer2r code

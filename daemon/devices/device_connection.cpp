@@ -851,7 +851,7 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
                              "use accel.option \"lowNoise\" or leave it out");
       option = *req.accel_option;
     }
-    std::vector<Command> commands;
+    std::vector<Command> commands;  // rate and chip rates first: the config bytes carry the ranges too
     std::vector<SensorKind> changed;
     const auto add_range = [&](SensorKind s, const std::optional<api::RangeRequest>& r) -> Result<void> {
       if (!r) return {};
@@ -864,18 +864,28 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
       changed.push_back(s);
       return {};
     };
-    const SensorKind accel = option == api::AccelOption::WideRange ? SensorKind::WrAccel : SensorKind::LnAccel;
-    if (auto r = add_range(accel, req.accel_range); !r) co_return r.error();
-    if (auto r = add_range(SensorKind::Gyro, req.gyro_range); !r) co_return r.error();
-    if (auto r = add_range(SensorKind::Mag, req.mag_range); !r) co_return r.error();
     if (req.rate_hz) {
       auto cmd = encoder->set_sampling_rate_hz(*req.rate_hz);
       if (!cmd) co_return cmd.error();
       // The argument is the rate in the device's encoding (u16 LE ticks, or one byte on Shimmer2r).
       const auto& b = cmd->bytes;
       const uint16_t raw = b.size() >= 3 ? uint16_t(b[1] | (b[2] << 8)) : b[1];
-      if (!model->inquiry() || model->inquiry()->rate_raw != raw) commands.push_back(std::move(*cmd));
+      if (!model->inquiry() || model->inquiry()->rate_raw != raw) {
+        commands.push_back(std::move(*cmd));
+        if (const auto& cfg = model->inquiry() ? model->inquiry()->shimmer3_config : std::nullopt; cfg) {
+          const auto chip_rates = protocol::with_chip_rates_for(*cfg, d.chips, protocol::shimmer3_rate_hz(raw));
+          if (chip_rates != *cfg) {
+            auto c = encoder->set_config_bytes(chip_rates.encode());
+            if (!c) co_return c.error();
+            commands.push_back(std::move(*c));
+          }
+        }
+      }
     }
+    const SensorKind accel = option == api::AccelOption::WideRange ? SensorKind::WrAccel : SensorKind::LnAccel;
+    if (auto r = add_range(accel, req.accel_range); !r) co_return r.error();
+    if (auto r = add_range(SensorKind::Gyro, req.gyro_range); !r) co_return r.error();
+    if (auto r = add_range(SensorKind::Mag, req.mag_range); !r) co_return r.error();
     const bool option_changed = option != accel_option;
     accel_option = option;
     if (commands.empty()) {

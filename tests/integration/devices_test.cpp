@@ -7,6 +7,7 @@
 #include <boost/asio/executor_work_guard.hpp>
 #include <boost/asio/io_context.hpp>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <filesystem>
 #include <fstream>
@@ -270,6 +271,9 @@ TEST(DeviceConnection, StreamsAtEveryRateWithoutLoss) {
     r.rate_hz = rates[i];
     auto c = d.configure(rec->id, r);
     ASSERT_TRUE(c) << c.error().message;
+    // The chips' own rates follow: the gyroscope's divider of 8 kHz gives at least the rate.
+    ASSERT_TRUE(c->inquiry && c->inquiry->shimmer3_config);
+    EXPECT_EQ(c->inquiry->shimmer3_config->mpu_rate_divider, uint8_t(std::floor(8000.0 / rates[i]) - 1));
     sinks.push_back(std::make_shared<CountingSink>());
     ASSERT_TRUE(d.manager->add_sample_sink(rec->id, sinks.back()));
     auto s = d.start(rec->id);

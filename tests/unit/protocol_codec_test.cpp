@@ -306,6 +306,30 @@ TEST(Inquiry, Shimmer3ConfigBytesRoundTrip) {
   EXPECT_EQ(c.encode(), bytes);
 }
 
+TEST(Inquiry, ChipRatesFollowTheSamplingRate) {
+  const std::array<uint8_t, 4> defaults = {0x50, 0x9B, 0x39, 0x08};  // 100 Hz accel, 51.28 Hz MPU, 75 Hz mag
+  const auto c = Shimmer3Config::decode(std::span<const uint8_t, 4>(defaults));
+  sensors::ChipSet old_imu{Chip::KXRB5_2042, Chip::LSM303DLHC, Chip::MPU9150, Chip::LSM303DLHC};
+  // 51.2 Hz: the defaults already fit (the MPU divider 155 is 8000/156 = 51.28 Hz).
+  EXPECT_EQ(with_chip_rates_for(c, old_imu, 51.2), c);
+  const auto fast = with_chip_rates_for(c, old_imu, 512);
+  EXPECT_EQ(fast.wr_accel_rate, 9);      // 1344 Hz, the first ODR not below 512 Hz
+  EXPECT_EQ(fast.mag_rate, 7);           // 220 Hz, the fastest
+  EXPECT_EQ(fast.mpu_rate_divider, 14);  // 8000 / 15 = 533 Hz
+  EXPECT_EQ(fast.wr_accel_range, c.wr_accel_range);
+  EXPECT_EQ(fast.gyro_range, c.gyro_range);
+  EXPECT_EQ(fast.mag_range, c.mag_range);
+  const auto slow = with_chip_rates_for(c, old_imu, 10.24);
+  EXPECT_EQ(slow.wr_accel_rate, 3);  // 25 Hz
+  EXPECT_EQ(slow.mag_rate, 4);       // 15 Hz
+  // New-IMU boards: the LSM303AHTR's rate codes are not known; they stay.
+  sensors::ChipSet new_imu{Chip::KXTC9_2050, Chip::LSM303AHTR, Chip::MPU9250, Chip::LSM303AHTR};
+  const auto ahtr = with_chip_rates_for(c, new_imu, 512);
+  EXPECT_EQ(ahtr.wr_accel_rate, c.wr_accel_rate);
+  EXPECT_EQ(ahtr.mag_rate, c.mag_rate);
+  EXPECT_EQ(ahtr.mpu_rate_divider, 14);
+}
+
 TEST(Inquiry, Shimmer2rLayoutAndErrors) {
   const auto d = DeviceDescription::identify(Hardware::Shimmer2r, FirmwareVersion{1, 1, 2, 0}, {});
   // rate code 20 (51.2 Hz), accel range 3 (6 g), config 0, 9 channels, buffer 1
