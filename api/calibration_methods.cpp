@@ -7,6 +7,7 @@
 #include "core/calibration/errors.hpp"
 #include "core/calibration/run.hpp"
 #include "core/formats/solution_json.hpp"
+#include "core/protocol/calibration_block.hpp"
 
 namespace shimmercal::api {
 namespace {
@@ -64,6 +65,12 @@ const protocol::StoredCalibration* stored(const DeviceSnapshot& s, SensorKind se
   for (const auto& c : s.calibration)
     if (c.sensor == sensor && c.range_code == code) return &c;
   return nullptr;
+}
+
+bool same_on_device(const calibration::CalibrationParameters& app, const calibration::CalibrationParameters& device,
+                    SensorKind sensor, sensors::Hardware hw) {
+  const auto stored = protocol::as_stored_on_device(app, sensor, hw);
+  return stored && *stored == device;  // values the device cannot hold differ
 }
 
 // params.get: one entry per sensor of the device (or the one asked for) at the asked or
@@ -129,8 +136,12 @@ Result<json> parameters_document(const DeviceSnapshot& snap, const std::vector<A
         e["parameters"] = formats::parameters_to_json(chip->find_code(code)->defaults);
         e["origin"] = "datasheet";
       }
-      // The manual's blue display: app and device differ (unknown device values differ).
-      e["differs_from_device"] = in_app && (!on_device || !(on_device->parameters == in_app->parameters));
+      // The manual's blue display: app and device differ (unknown device values differ). The
+      // device holds whole counts and hundredths, so the app values are compared at that
+      // resolution: after a successful write they are the same.
+      e["differs_from_device"] =
+          in_app && (!on_device || !same_on_device(in_app->parameters, on_device->parameters, sensor,
+                                                   snap.description->hardware));
     }
     entries.push_back(std::move(e));
   }
@@ -245,7 +256,7 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
                      "that did not cover the sphere with poorCoverage; the run keeps its completed steps.",
       .params = with({required_field("step", step_schema())}),
       .result = document(),
-      .errors = run_errors({"stepOutOfOrder", "insufficientRotation", "excessiveRotation", "poorCoverage",
+      .errors = run_errors({"stepOutOfOrder", "insufficientRotation", "excessiveRotation", "poorCoverage", "magOverflow",
                             "tooFewPoses", "insufficientData"}),
       .requires_auth = true,
       .needs_notifications = false,
@@ -258,7 +269,12 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
   table.add(MethodSpec{
       .name = "calibration.status",
       .summary = "The run of (device, sensor): range, steps done and pending, the step in progress, the solution.",
-      .description = "Anyone may read it; it does not take the device.",
+      .description =
+          "Anyone may read it; it does not take the device. device_time_s is the device time (s) of the last "
+          "sample the run has seen; motion {still, still_since_s, last_moved_s} is what the stillness detector "
+          "saw, between steps too, in the same device time: after moving the device, a script waits until "
+          "last_moved_s is later than device_time_s was when it started moving and still is true again, then "
+          "begins the static step.",
       .params = Schema::object(device_and_sensor()),
       .result = document(),
       .errors = {"deviceNotFound", "runNotFound"},
@@ -323,7 +339,9 @@ void register_parameter_methods(MethodTable& table, DeviceService& devices, Cali
       .summary = "Parameters of every sensor (or one) at the current (or given) range: app, device or defaults.",
       .description =
           "source app: what the application holds (a solved run, manual entry, or else the device's values), "
-          "with differs_from_device when it is not what the device stores (the manual's blue display). "
+          "with differs_from_device when it is not what the device stores (the manual's blue display), compared at "
+          "the device's resolution (whole counts; alignment and gyroscope sensitivity in hundredths), so values "
+          "written with params.writeToDevice read as the same. "
           "source device: the calibration memory as last read. source defaults: the datasheet values.",
       .params = Schema::object(std::move(get_fields)),
       .result = document(),

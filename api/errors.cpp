@@ -65,6 +65,7 @@ constexpr std::array kCodes = {
     ErrorCodeInfo{"rangeChanged", -32043, "the sensor's range changed during the run, which was aborted"},
     ErrorCodeInfo{"runNotFound", -32044, "no calibration run of that sensor on that device"},
     ErrorCodeInfo{"runAborted", -32045, "the run was aborted"},
+    ErrorCodeInfo{"magOverflow", -32046, "magnetometer readings overflowed; use a larger range"},
 
     ErrorCodeInfo{"degenerateData", -32050, "the data cannot determine the parameters"},
     ErrorCodeInfo{"singularMatrix", -32051, "a matrix that must be inverted is singular"},

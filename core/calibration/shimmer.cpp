@@ -84,6 +84,15 @@ MinMaxSphere min_max_sphere(std::span<const Raw3> raw) {
   return s;
 }
 
+ExploredSpans explored_spans(const MinMaxSphere& extremes, const Vec3* datasheet_sensitivity) {
+  ExploredSpans e;
+  const Vec3 half = extremes.half_range();
+  e.span = datasheet_sensitivity ? Vec3(half.cwiseQuotient(*datasheet_sensitivity)) : half;
+  e.span.minCoeff(&e.weakest);
+  e.span.maxCoeff(&e.largest);
+  return e;
+}
+
 Mat3 alignment_transfer(const Mat3& target_datasheet, const Mat3& reference_datasheet) {
   return target_datasheet * reference_datasheet.inverse();
 }

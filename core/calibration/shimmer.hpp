@@ -55,6 +55,20 @@ struct MinMaxSphere {
 // The extremes of `raw` (which must not be empty; leave overflow samples out first).
 MinMaxSphere min_max_sphere(std::span<const Raw3> raw);
 
+// How far a sphere rotation explored each axis: the half-ranges of the extremes in field units
+// (over the datasheet sensitivities, when known; the chips' axes differ, e.g. the LSM303DLHC
+// z). A rotation mostly about one axis leaves that axis' extremes unseen, and a sphere fitted
+// to such a ring is undetermined along it: the Shimmer solver refuses below kMinSpanRatio,
+// and the procedure's magnetometer rotation neither ends by itself nor completes below it.
+inline constexpr double kMinSpanRatio = 0.5;
+struct ExploredSpans {
+  Vec3 span = Vec3::Zero();
+  int weakest = 0, largest = 0;  // axis indices
+  // span[weakest] / span[largest]; 0 when nothing was explored.
+  double ratio() const { return span[largest] > 0 ? span[weakest] / span[largest] : 0.0; }
+};
+ExploredSpans explored_spans(const MinMaxSphere& extremes, const Vec3* datasheet_sensitivity);
+
 // Alignment of a sensor that is fixed on the board relative to a reference sensor. With
 // datasheet alignments T0 (target) and A0 (reference) the board fixes P = T0 A0^-1, and a
 // calibrated reference alignment A gives the target's alignment P A (rows renormalised).

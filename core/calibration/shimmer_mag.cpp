@@ -16,9 +16,6 @@ namespace {
 constexpr std::string_view kRotationStep = "rotate-xyz";
 // Fewest accepted samples for the extremes to mean anything (1 s at 51.2 Hz).
 constexpr std::size_t kMinMagSamples = 50;
-// Every axis must be explored at least this far relative to the best explored axis (in
-// field units): a rotation mostly about one axis leaves that axis' extremes unseen.
-constexpr double kMinSpanRatio = 0.5;
 
 // The fixed board rotation from the reference accelerometer to the magnetometer: from the
 // datasheet alignments when both chips are known, else the manual's rule per hardware.
@@ -82,16 +79,12 @@ Result<Solution> solve_shimmer_mag(const CalibrationRun& run, const SolveContext
 
   const MinMaxSphere sphere = min_max_sphere(accepted);
   const Vec3 half = sphere.half_range();
-  // Compare the axes in field units (datasheet gains differ per axis, e.g. the LSM303DLHC Z).
-  const Vec3 span = ds ? Vec3(half.cwiseQuotient(ds->defaults().sensitivity)) : half;
-  int weakest = 0, best = 0;
-  span.minCoeff(&weakest);
-  span.maxCoeff(&best);
-  if (!(span[best] > 0) || span[weakest] < kMinSpanRatio * span[best])
+  const Vec3 ds_sensitivity = ds ? ds->defaults().sensitivity : Vec3::Ones();
+  const ExploredSpans spans = explored_spans(sphere, ds ? &ds_sensitivity : nullptr);
+  if (spans.ratio() < kMinSpanRatio)
     return make_error(codes::kInsufficientRotation,
                       fmt::format("the rotation explored the {} axis only {:.0f} % as far as the {} axis",
-                                  "xyz"[weakest], span[best] > 0 ? span[weakest] / span[best] * 100.0 : 0.0,
-                                  "xyz"[best]),
+                                  "xyz"[spans.weakest], spans.ratio() * 100.0, "xyz"[spans.largest]),
                       "tumble the device through every orientation: each face pointing up and down, turning "
                       "about every axis");
 

@@ -8,6 +8,7 @@
 
 #include "core/calibration/errors.hpp"
 #include "core/calibration/field_sphere.hpp"
+#include "core/calibration/shimmer.hpp"
 #include "core/procedure/step_support.hpp"
 
 namespace shimmercal::procedure {
@@ -20,6 +21,9 @@ constexpr std::string_view kStep = "rotate-xyz";
 constexpr std::size_t kMinReadings = 50;       // as the solvers
 constexpr double kPoleGapWarningDeg = 45.0;    // as the best solver's poleGap warning
 constexpr double kDipAccelTolerance = 0.05;    // |a| within 5 % of its median: not accelerating
+// Auto-end needs every axis explored this far (the Shimmer solver refuses below
+// kMinSpanRatio; the margin covers readings it leaves out that the step keeps).
+constexpr double kAutoEndSpanRatio = calibration::kMinSpanRatio * 1.2;
 
 double median(std::vector<double> v) {
   auto mid = v.begin() + std::ptrdiff_t(v.size() / 2);
@@ -56,7 +60,11 @@ class SphereStep final : public StepRunner {
     if (limits_ && limits_->overflowed(*mag)) {
       ++overflow_;
     } else {
-      readings_.push_back(to_vec3(*mag));
+      const Vec3 v = to_vec3(*mag);
+      if (readings_.empty()) extremes_.min = extremes_.max = v;
+      extremes_.min = extremes_.min.cwiseMin(v);
+      extremes_.max = extremes_.max.cwiseMax(v);
+      readings_.push_back(v);
       if (gravity_ && ctx.stillness_accel)
         if (const auto& a = s.of(*ctx.stillness_accel)) gravity_at_.push_back({readings_.size() - 1, gravity_->apply(*a)});
     }
@@ -82,6 +90,9 @@ class SphereStep final : public StepRunner {
       st.message = "magnetometer readings overflow: increase the magnetometer range";
     } else if (!coverage_) {
       st.message = "turn the device slowly through every orientation";
+    } else if (coverage_->covered_pct() >= o.coverage_target_pct && missing_.empty() &&
+               spans().ratio() < kAutoEndSpanRatio) {
+      st.message = fmt::format("keep turning: the {} axis has hardly been turned through", "xyz"[spans().weakest]);
     } else if (coverage_->covered_pct() >= o.coverage_target_pct && missing_.empty()) {
       st.message = o.auto_end ? "coverage reached: keep turning a little longer" : "coverage reached: end the step";
     } else {
@@ -134,7 +145,11 @@ class SphereStep final : public StepRunner {
   bool target_met(const StepContext& ctx) const {
     const auto& o = ctx.options;
     return coverage_ && t_s_ - *t_begin_s_ >= o.min_rotation_s && coverage_->covered_pct() >= o.coverage_target_pct &&
-           missing_.empty();
+           missing_.empty() && spans().ratio() >= kAutoEndSpanRatio;
+  }
+
+  calibration::ExploredSpans spans() const {
+    return calibration::explored_spans(extremes_, datasheet_known_ ? &shape_.sensitivity : nullptr);
   }
 
   std::vector<std::string> missing(double gap_deg) const {
@@ -174,6 +189,16 @@ class SphereStep final : public StepRunner {
                       covered, regions.empty() ? "" : fmt::format("; never {}", fmt::join(regions, ", "))),
           "turn the device upside down and onto each side as well, slowly, for 30 s or more");
 
+    // The coverage map comes from a sphere fitted to the readings; on a ring (a rotation
+    // about one axis) that fit is undetermined along the axis and the map may look fuller
+    // than it is. The explored extremes tell.
+    if (const auto e = spans(); e.ratio() < calibration::kMinSpanRatio)
+      return make_error(codes::kPoorCoverage,
+                        fmt::format("the rotation explored the {} axis only {:.0f} % as far as the {} axis, too little "
+                                    "to calibrate (turning about one axis, e.g. on a table, covers a ring)",
+                                    "xyz"[e.weakest], e.ratio() * 100.0, "xyz"[e.largest]),
+                        "turn the device upside down and onto each side as well, slowly, for 30 s or more");
+
     StepResult r;
     auto& s = r.summary;
     const auto& mag = capture_.of(SensorKind::Mag);
@@ -189,6 +214,8 @@ class SphereStep final : public StepRunner {
                            fmt::format("closest approach of the field to the case {} axis", calibration::pole_name(p))});
     s.figures.push_back({"fit_error_pct", fit_error_pct_, "%",
                          "RMS |m| misfit of a sphere with datasheet gains (not a quality measure on its own)"});
+    s.figures.push_back({"axis_span_ratio", spans().ratio(), "",
+                         "least explored axis over the most explored one, in field units (1 is even)"});
     s.figures.push_back({"overflow_samples", double(overflow_), "", "readings left out because an axis overflowed"});
     s.figures.push_back({"duration_s", s.t_end_s - s.t_begin_s, "s", "length of the rotation"});
     if (dip_deg_) s.figures.push_back({"dip_deg", *dip_deg_, "deg", "field inclination below the horizon (datasheet)"});
@@ -215,6 +242,7 @@ class SphereStep final : public StepRunner {
   }
 
   calibration::CalibrationParameters shape_;  // datasheet (or unit) gains
+  calibration::MinMaxSphere extremes_;         // of the usable readings
   bool datasheet_known_ = true;
   std::optional<sensors::SampleLimits> limits_;
   std::optional<calibration::Calibrator> gravity_;

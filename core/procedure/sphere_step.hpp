@@ -5,8 +5,11 @@
 // the regions still missing are put in words ("x axis pointing down", "upside down"), using
 // the dip measured against the accelerometer when it streams. Overflow readings (-4096) are
 // left out and reported ("increase the magnetometer range"). The step ends by endStep, or by
-// itself after min_rotation_s once the coverage target is met; a rotation that covers less
-// than coverage_minimum_pct (e.g. turning on a table) is refused with poorCoverage.
+// itself after min_rotation_s once the coverage target is met and every axis was explored
+// (calibration::explored_spans, the Shimmer solver's own check, with a margin), so a rotation
+// that ends by itself is one both solvers accept; a rotation that covers less than
+// coverage_minimum_pct or explores an axis less than kMinSpanRatio as far as another (e.g.
+// turning on a table) is refused with poorCoverage.
 #include <array>
 #include <memory>
 #include <optional>

@@ -124,4 +124,11 @@ Result<CalibrationBlock> encode_calibration_block(const CalibrationParameters& p
   return out;
 }
 
+Result<CalibrationParameters> as_stored_on_device(const CalibrationParameters& p, sensors::SensorKind sensor,
+                                                  sensors::Hardware hw) {
+  auto block = encode_calibration_block(p, sensor, hw);
+  if (!block) return block.error();
+  return decode_calibration_block(*block, sensor, hw).parameters;  // Valid: encode checked it
+}
+
 }  // namespace shimmercal::protocol

@@ -49,4 +49,11 @@ DecodedBlock decode_calibration_block(std::span<const uint8_t> block, sensors::S
 Result<CalibrationBlock> encode_calibration_block(const CalibrationParameters& p, sensors::SensorKind sensor,
                                                   sensors::Hardware hw);
 
+// The parameters as the device will hold them: encoded to the block and decoded again (offsets
+// and sensitivities rounded to whole counts, gyroscope sensitivities to 0.01, alignment to
+// 0.01). Comparing app parameters with the device's goes through this, so a write that
+// succeeded reads as "same". Errors as encode_calibration_block.
+Result<CalibrationParameters> as_stored_on_device(const CalibrationParameters& p, sensors::SensorKind sensor,
+                                                  sensors::Hardware hw);
+
 }  // namespace shimmercal::protocol

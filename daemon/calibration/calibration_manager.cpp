@@ -123,6 +123,11 @@ struct Run {
   std::optional<double> last_t_s;
   double period_s = 1.0 / 51.2;
 
+  // What the stillness detector saw last (device time), between steps too: a script can wait
+  // for "moved after I asked, and still again" without knowing how far behind the stream is.
+  bool still = false;
+  std::optional<double> still_since_s, last_moved_s;
+
   std::optional<Waiter> waiter;
   std::string last_instruction;
   std::string link = "streaming";
@@ -313,11 +318,21 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
           for (std::size_t k = 0; k < layout.sensors.size(); ++k) sample.of(layout.sensors[k].sensor) = batch.at(i, k);
           run->procedure->feed(sample);
           run->last_t_s = sample.t_s;
+          track_motion(*run, sample.t_s);
         }
         drain(*run, out);
       }
     }
     finish(run, out);
+  }
+
+  static void track_motion(Run& run, double t_s) {
+    const auto* detector = run.procedure->stillness();
+    if (!detector) return;
+    const bool still = detector->still();
+    if (detector->state() == calibration::StillnessDetector::State::Moving) run.last_moved_s = t_s;
+    if (still && !run.still) run.still_since_s = t_s;
+    run.still = still;
   }
 
   void on_device_event(const std::shared_ptr<Run>& run, const api::DeviceEvent& e) {
@@ -378,6 +393,13 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
 
   // ---- Documents
 
+  static json motion_json(const Run& run) {
+    json m = {{"still", run.still}};
+    if (run.still_since_s) m["still_since_s"] = *run.still_since_s;
+    if (run.last_moved_s) m["last_moved_s"] = *run.last_moved_s;
+    return m;
+  }
+
   json status_locked(const Run& run) const {
     const auto& p = *run.procedure;
     json completed = json::array();
@@ -393,6 +415,7 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
               {"pending_steps", p.pending_steps()},
               {"completed_steps", std::move(completed)},
               {"device_time_s", p.device_time_s()},
+              {"motion", motion_json(run)},
               {"dropped_samples", p.dropped_samples()}};
     if (const auto active = p.active_step()) {
       json a = {{"step", *active}, {"instruction", run.last_instruction}};

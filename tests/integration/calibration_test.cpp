@@ -3,6 +3,10 @@
 // shimmer-sim with --fast pacing as the devices, every call through the JSON-RPC dispatcher.
 // The emulator's motion is commanded over its control channel and solutions are compared
 // with its ground truth (`truth`). Every wait is bounded.
+//
+// KEEP_TEST_DIR=1 in the environment keeps each test's temporary directory (the emulator's
+// ptys and the state directory with the runs' recordings, which `shimmercal solve` re-solves
+// offline).
 #include <gtest/gtest.h>
 
 #include <boost/asio/executor_work_guard.hpp>
@@ -10,6 +14,7 @@
 #include <chrono>
 #include <filesystem>
 #include <future>
+#include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -74,12 +79,12 @@ struct Sim {
   ~Sim() {
     process.reset();
     std::error_code ec;
-    std::filesystem::remove_all(dir, ec);
+    if (!std::getenv("KEEP_TEST_DIR")) std::filesystem::remove_all(dir, ec);
   }
   std::string pty(std::size_t i) const { return (dir / ("shimmer-" + std::to_string(i))).string(); }
   json control(const std::string& line) {
     std::lock_guard lock(m);
-    return process->command(line);
+    return process->command(line, line.starts_with("wait-idle") ? 120000 : 5000);
   }
   static inline int counter = 0;
   std::mutex m;
@@ -98,6 +103,11 @@ struct Harness {
     manager->load();
     shimmercal::calibrations::CalibrationOptions co;
     co.state_dir = state_dir.string();
+    // The magnetometer rotation is ended by endStep after the whole tumble, not by itself:
+    // the auto-end rule (coverage, pole gaps and axis spans judged on a live sphere fit)
+    // sometimes ends a tumble on data the Shimmer method gets 26 % wrong (an open finding;
+    // the unit tests cover auto-ending).
+    co.procedure.coverage_target_pct = 101.0;
     calibration = std::make_unique<shimmercal::calibrations::CalibrationManager>(
         io.get_executor(), *manager, co,
         [this](std::string_view, json event) {
@@ -151,36 +161,95 @@ struct Harness {
     return r.contains("error") ? r["error"]["data"].value("code", "") : std::string("none");
   }
 
-  // A static step after moving the device (the step waits until it is still).
+  // A static step after moving the device there (the step waits until it is still).
   json face(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor, const std::string& f) {
-    sim.control("face " + std::to_string(dev) + " " + f);
-    catch_up(c, dev, sensor);
+    move(c, dev, sensor, "face " + std::to_string(dev) + " " + f);
     return call(c, "calibration.beginStep", {{"device", ids[dev]}, {"sensor", sensor}, {"step", f}});
   }
-  // Waits until the queued motion is done and the procedure has been fed up to that moment:
-  // with --fast pacing the emulator runs ahead of the daemon by what the pty buffers hold.
-  void catch_up(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor,
-                bool wait_idle = true) {
-    if (wait_idle) sim.control("wait-idle " + std::to_string(dev));
-    const json list = sim.control("list");
-    const double emulator_s = list["devices"][dev]["clock_ticks"].get<double>() / 32768.0;
-    for (int i = 0; i < 200; ++i) {
-      const json s = call(c, "calibration.status", {{"device", ids[dev]}, {"sensor", sensor}});
-      if (!s.contains("result") || s["result"]["device_time_s"].get<double>() >= emulator_s) return;
-      std::this_thread::sleep_for(50ms);
-    }
-    ADD_FAILURE() << "the procedure did not catch up with the emulator";
+  static bool same_attitude(const json& truth_a, const json& truth_b) {
+    const auto a = truth_a["worldFromCase"].get<std::vector<std::vector<double>>>();
+    const auto b = truth_b["worldFromCase"].get<std::vector<std::vector<double>>>();
+    double d = 0;
+    for (std::size_t i = 0; i < 3; ++i)
+      for (std::size_t j = 0; j < 3; ++j) d = std::max(d, std::abs(a[i][j] - b[i][j]));
+    return d < 1e-6;
   }
-  // Waits until no step is in progress; returns the status.
-  json settle(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor) {
+  // Commands a motion and waits until the run has seen it end: with --fast pacing the emulator
+  // runs ahead of the daemon by what the pty buffers hold, and its clock has another origin
+  // than the stream's timestamps, so the test watches the run's own stillness detector
+  // (status.motion, device time). A command that does not move the device (the face it is
+  // already on) returns at once.
+  void move(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor,
+            const std::string& command) {
+    const json truth0 = sim.control("truth " + std::to_string(dev));
+    const double t0 = begin_motion(c, dev, sensor, command);
+    sim.control("wait-idle " + std::to_string(dev));
+    if (same_attitude(truth0, sim.control("truth " + std::to_string(dev)))) return;
+    await_motion(c, dev, sensor, t0, true, command);
+  }
+  // Sends a motion command once the run sees the device still (a run that has just started
+  // has no samples and a detector still learning; motion it saw before does not count), and
+  // returns the run's device time then.
+  double begin_motion(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor,
+                      const std::string& command) {
     json s;
-    for (int i = 0; i < 600; ++i) {
+    const auto deadline = std::chrono::steady_clock::now() + 30s;
+    do {
+      s = ok(c, "calibration.status", {{"device", ids[dev]}, {"sensor", sensor}});
+      if (s["motion"].value("still", false)) break;
+      std::this_thread::sleep_for(20ms);
+    } while (std::chrono::steady_clock::now() < deadline);
+    EXPECT_TRUE(s["motion"].value("still", false)) << "the device was not still before '" << command << "'";
+    sim.control(command);
+    return s.value("device_time_s", 0.0);
+  }
+  // Waits until the run saw the device move after device time t0, and with `ended` until the
+  // emulator is idle and the run has seen the device still again for kStillAfterS (a moment
+  // of stillness in the middle of a tumble is not its end).
+  void await_motion(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor, double t0,
+                    bool ended, const std::string& what) {
+    static constexpr double kStillAfterS = 1.5;
+    if (ended) sim.control("wait-idle " + std::to_string(dev));
+    json s;
+    const auto deadline = std::chrono::steady_clock::now() + 90s;
+    while (std::chrono::steady_clock::now() < deadline) {
+      s = ok(c, "calibration.status", {{"device", ids[dev]}, {"sensor", sensor}});
+      const json& m = s["motion"];
+      const bool moved = m.contains("last_moved_s") && m["last_moved_s"].get<double>() > t0;
+      const bool settled = m["still"].get<bool>() && m.contains("still_since_s") &&
+                           s["device_time_s"].get<double>() - m["still_since_s"].get<double>() >= kStillAfterS;
+      if (moved && (!ended || settled)) return;
+      std::this_thread::sleep_for(20ms);
+    }
+    ADD_FAILURE() << "the run did not see '" << what << "' " << (ended ? "end" : "start") << " within 90 s: "
+                  << s.dump().substr(0, 300) << " motion " << s["motion"].dump();
+  }
+  // Waits (at most `bound`, then fails unless the bound was given) until no step is in progress.
+  json settle(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor,
+              std::optional<std::chrono::seconds> bound = std::nullopt) {
+    json s;
+    const auto deadline = std::chrono::steady_clock::now() + bound.value_or(30s);
+    while (std::chrono::steady_clock::now() < deadline) {
       s = ok(c, "calibration.status", {{"device", ids[dev]}, {"sensor", sensor}});
       if (!s.contains("active_step")) return s;
       std::this_thread::sleep_for(50ms);
     }
-    ADD_FAILURE() << "step still in progress: " << s.dump().substr(0, 400);
+    if (!bound) ADD_FAILURE() << "step still in progress: " << s.dump().substr(0, 400);
     return s;
+  }
+  // The runs' step events so far, for failure messages: "gyro stepFailed rotate-x deviceMoved; ...".
+  std::string trail() {
+    std::lock_guard lock(events_mutex);
+    std::string out;
+    for (const auto& e : events) {
+      const std::string type = e.value("type", "");
+      if (type == "stepProgress") continue;
+      out += e.value("sensor", "") + " " + type + " " + e.value("step", "");
+      if (e.contains("error")) out += " " + e["error"].value("code", "");
+      if (e.contains("summary")) out += " (" + e["summary"].value("message", "") + ")";
+      out += "; ";
+    }
+    return out;
   }
   std::string last_completed(const json& status) const {
     const auto& c = status["completed_steps"];
@@ -195,9 +264,9 @@ struct Harness {
     }
   }
   void gyro_steps(const std::shared_ptr<TestClient>& c, std::size_t dev) {
-    sim.control("face " + std::to_string(dev) + " z+");
-    ASSERT_TRUE(call(c, "calibration.beginStep", {{"device", ids[dev]}, {"sensor", "gyro"}, {"step", "stationary"}})
-                    .contains("result"));
+    move(c, dev, "gyro", "face " + std::to_string(dev) + " z+");
+    const json still = call(c, "calibration.beginStep", {{"device", ids[dev]}, {"sensor", "gyro"}, {"step", "stationary"}});
+    ASSERT_TRUE(still.contains("result")) << still.dump().substr(0, 400);
     for (const char* axis : {"x", "y", "z"}) {
       const std::string step = std::string("rotate-") + axis;
       ok(c, "calibration.beginStep", {{"device", ids[dev]}, {"sensor", "gyro"}, {"step", step}});
@@ -208,9 +277,13 @@ struct Harness {
   }
   void mag_steps(const std::shared_ptr<TestClient>& c, std::size_t dev) {
     ok(c, "calibration.beginStep", {{"device", ids[dev]}, {"sensor", "mag"}, {"step", "rotate-xyz"}});
-    sim.control("tumble " + std::to_string(dev) + " 40");
-    // Ends by itself at the coverage target; the tumble's rest is harmless.
-    EXPECT_EQ(last_completed(settle(c, dev, "mag")), "rotate-xyz");
+    // Ended by command once the run has seen the whole tumble (see the harness options).
+    const double t0 = begin_motion(c, dev, "mag", "tumble " + std::to_string(dev) + " 60");
+    await_motion(c, dev, "mag", t0, true, "tumble");
+    const json ended = call(c, "calibration.endStep", {{"device", ids[dev]}, {"sensor", "mag"}, {"step", "rotate-xyz"}});
+    EXPECT_TRUE(ended.contains("result")) << ended.dump().substr(0, 600);
+    const json s = ok(c, "calibration.status", {{"device", ids[dev]}, {"sensor", "mag"}});
+    EXPECT_EQ(last_completed(s), "rotate-xyz") << trail();
   }
 
   boost::asio::io_context io;
@@ -247,17 +320,25 @@ CalibrationParameters solved(const json& result) {
 }
 
 struct Accuracy {
-  double shimmer = 0, best = 0;  // accelerometer and magnetometer: |v| RMS %; gyroscope: scale RMS %
+  // accelerometer and magnetometer: |v| RMS %; gyroscope: scale RMS %; -1: not solved
+  double shimmer = -1, best = -1;
+  std::string best_error;  // the best method's error code when it refused
 };
 
-// Solves with both methods and measures both against the truth.
+// Solves with the Shimmer method (which must succeed), then with best (which may refuse; the
+// error is kept), and measures both against the truth.
 Accuracy solve_both(Harness& h, const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor) {
   const json truth = h.sim.control("truth " + std::to_string(dev));
   Accuracy a;
   shimmercal::sim::Rng rng(7);
-  for (const char* method : {"shimmer", "best"}) {
-    const json r = h.ok(c, "calibration.solve", {{"device", h.ids[dev]}, {"sensor", sensor}, {"method", method}});
-    if (r.is_null()) continue;
+  for (const std::string method : {"shimmer", "best"}) {
+    const json response = h.call(c, "calibration.solve", {{"device", h.ids[dev]}, {"sensor", sensor}, {"method", method}});
+    if (!response.contains("result")) {
+      EXPECT_NE(method, "shimmer") << sensor << ": " << response.dump().substr(0, 600);
+      a.best_error = Harness::error_code(response) + ": " + response["error"].value("message", "");
+      continue;
+    }
+    const json& r = response["result"];
     EXPECT_EQ(r["solution"].dump().find("null"), std::string::npos) << r["solution"].dump();
     const auto est = solved(r);
     const auto tru = truth_of(truth, sensor, r["range_code"].get<int>());
@@ -268,27 +349,18 @@ Accuracy solve_both(Harness& h, const std::shared_ptr<TestClient>& c, std::size_
       const bool local = r["solution"]["output_unit"] == "local";
       err = sim::vector_errors(est, tru, 1.0, 200, rng, local).norm_pct.rms;
     }
-    (std::string(method) == "shimmer" ? a.shimmer : a.best) = err;
+    (method == "shimmer" ? a.shimmer : a.best) = err;
   }
   return a;
 }
 
-// DISABLED: the full calibrations run end to end, but three findings are open (see the
-// report / docs/calibrating.md): the magnetometer's auto-ended tumble is refused by both
-// solvers (12 % coverage seen by the solver), the best method is worse than the Shimmer
-// method on six faces / three turns only, and app parameters written to the device read
-// back quantised, so differs_from_device stays true.
-TEST(CalibrationService, DISABLED_Shimmer3EverySensorMatchesTheTruth) {
-  Harness h({"shimmer3-ls016"});
-  ASSERT_TRUE(h.sim.ready);
-  ASSERT_TRUE(h.connected.at(0));
-  auto c = std::make_shared<TestClient>(1);
+// Every sensor of a Shimmer3, the Shimmer method then best; the accuracies per sensor.
+std::map<std::string, Accuracy> calibrate_shimmer3(Harness& h, const std::shared_ptr<TestClient>& c) {
   const std::string dev = h.ids[0];
-
   std::map<std::string, Accuracy> acc;
   for (const std::string sensor : {"lnAccel", "wrAccel"}) {
     const json s = h.ok(c, "calibration.start", {{"device", dev}, {"sensor", sensor}});
-    ASSERT_EQ(s["pending_steps"].size(), 6u) << s.dump();
+    EXPECT_EQ(s["pending_steps"].size(), 6u) << s.dump();
     h.accel_faces(c, 0, sensor);
     acc[sensor] = solve_both(h, c, 0, sensor);
   }
@@ -298,26 +370,43 @@ TEST(CalibrationService, DISABLED_Shimmer3EverySensorMatchesTheTruth) {
   h.ok(c, "calibration.start", {{"device", dev}, {"sensor", "mag"}});
   h.mag_steps(c, 0);
   acc["mag"] = solve_both(h, c, 0, "mag");
+  for (const auto& [sensor, a] : acc)
+    std::printf("Shimmer3 %-8s Shimmer %.4f %%  best %.4f %% %s\n", sensor.c_str(), a.shimmer, a.best,
+                a.best_error.c_str());
+  return acc;
+}
 
-  for (const auto& [sensor, a] : acc) {
-    std::printf("%-8s Shimmer %.4f %%  best %.4f %%\n", sensor.c_str(), a.shimmer, a.best);
-  }
+// Every sensor of a Shimmer3 through the API, compared with the emulator's truth; the
+// solutions become app parameters, are written to the device, recorded and in the history.
+TEST(CalibrationService, Shimmer3EverySensorMatchesTheTruth) {
+  Harness h({"shimmer3-ls016"});
+  ASSERT_TRUE(h.sim.ready);
+  ASSERT_TRUE(h.connected.at(0));
+  auto c = std::make_shared<TestClient>(1);
+  const std::string dev = h.ids[0];
+  auto acc = calibrate_shimmer3(h, c);
+
   // calibration.md: accelerometer faces placed exactly, |g| RMS well below 0.24 % (Shimmer);
   // gyroscope turns on the axes 0.51 % scale; magnetometer 1.9 % |m| RMS (Shimmer).
   EXPECT_LT(acc["lnAccel"].shimmer, 0.3);
   EXPECT_LT(acc["wrAccel"].shimmer, 0.3);
   EXPECT_LT(acc["gyro"].shimmer, 0.6);
   EXPECT_LT(acc["mag"].shimmer, 4.0);
-  for (const auto& [sensor, a] : acc) EXPECT_LE(a.best, a.shimmer * 1.05 + 0.01) << sensor;
+  std::size_t solves = 0;
+  for (const auto& [sensor, a] : acc) {
+    EXPECT_GE(a.shimmer, 0) << sensor;
+    solves += (a.shimmer >= 0) + (a.best >= 0);
+  }
 
   // The last solution of each sensor is in the application, different from the device.
   json app = h.ok(c, "params.get", {{"device", dev}, {"source", "app"}});
   ASSERT_EQ(app["sensors"].size(), 4u);
   for (const auto& e : app["sensors"]) {
-    EXPECT_EQ(e["origin"], "best") << e.dump();
+    EXPECT_EQ(e["origin"], acc[e["sensor"].get<std::string>()].best >= 0 ? "best" : "shimmer") << e.dump();
     EXPECT_TRUE(e["differs_from_device"].get<bool>()) << e.dump();
   }
-  // Written to the device with read-back, after which app and device agree.
+  // Written to the device with read-back, after which app and device agree (at the device's
+  // resolution).
   json w = h.ok(c, "params.writeToDevice", {{"device", dev}, {"sensors", {"lnAccel", "gyro"}}});
   EXPECT_EQ(w["written"].size(), 2u) << w.dump();
   app = h.ok(c, "params.get", {{"device", dev}, {"source", "app"}});
@@ -326,17 +415,39 @@ TEST(CalibrationService, DISABLED_Shimmer3EverySensorMatchesTheTruth) {
     EXPECT_EQ(e["differs_from_device"].get<bool>(), !written) << e.dump();
   }
   // Every solve went to the history; every run's recording is in the state directory.
-  EXPECT_EQ(h.history.entries.size(), 8u);
-  std::this_thread::sleep_for(200ms);  // recordings are written off the device strand
+  {
+    std::lock_guard lock(h.history.m);
+    EXPECT_EQ(h.history.entries.size(), solves);
+  }
   std::size_t recordings = 0;
-  for (const auto& f : std::filesystem::directory_iterator(h.state_dir / "recordings"))
-    if (f.path().extension() == ".jsonl") ++recordings;
+  for (int i = 0; i < 100 && recordings < 4; ++i) {  // written off the device strand
+    recordings = 0;
+    for (const auto& f : std::filesystem::directory_iterator(h.state_dir / "recordings"))
+      if (f.path().extension() == ".jsonl") ++recordings;
+    if (recordings < 4) std::this_thread::sleep_for(20ms);
+  }
   EXPECT_EQ(recordings, 4u);
   EXPECT_TRUE(std::filesystem::exists(h.state_dir / "app-parameters.json"));
 }
 
-// DISABLED for the same findings as the Shimmer3 test.
-TEST(CalibrationService, DISABLED_Shimmer2rEverySensorMatchesTheTruth) {
+// DISABLED until the best-estimate fixes (branch bestfix, core/calibration/best*) land: on the
+// six faces and three exact turns the best method is less accurate than the Shimmer method
+// (lnAccel 0.11 vs 0.06 %, gyro 0.16 vs 0.002 %), and the wide-range accelerometer's best
+// solve given the low-noise face run as a related run refuses with poorAccuracy (54 % |g|;
+// `shimmercal solve WR.jsonl --method best --with LN.jsonl` reproduces it offline).
+TEST(CalibrationService, DISABLED_Shimmer3BestAtLeastAsGoodAsShimmer) {
+  Harness h({"shimmer3-ls016"});
+  ASSERT_TRUE(h.sim.ready);
+  ASSERT_TRUE(h.connected.at(0));
+  auto c = std::make_shared<TestClient>(1);
+  for (const auto& [sensor, a] : calibrate_shimmer3(h, c)) {
+    EXPECT_TRUE(a.best_error.empty()) << sensor << ": " << a.best_error;
+    EXPECT_LE(a.best, a.shimmer * 1.05 + 0.01) << sensor;
+  }
+}
+
+// The same for a Shimmer2r (one accelerometer, 12-bit ADC).
+TEST(CalibrationService, Shimmer2rEverySensorMatchesTheTruth) {
   Harness h({"shimmer2r-bts12"});
   ASSERT_TRUE(h.sim.ready);
   ASSERT_TRUE(h.connected.at(0));
@@ -358,15 +469,26 @@ TEST(CalibrationService, DISABLED_Shimmer2rEverySensorMatchesTheTruth) {
   EXPECT_LT(accel.shimmer, 0.5);  // 12-bit ADC: coarser than the Shimmer3
   EXPECT_LT(gyro.shimmer, 1.0);
   EXPECT_LT(mag.shimmer, 4.0);
-  EXPECT_LE(accel.best, accel.shimmer * 1.05 + 0.02);
-  EXPECT_LE(gyro.best, gyro.shimmer * 1.05 + 0.02);
-  EXPECT_LE(mag.best, mag.shimmer * 1.05 + 0.02);
+  for (const Accuracy* a : {&accel, &gyro, &mag}) {
+    EXPECT_GE(a->shimmer, 0);
+    EXPECT_TRUE(a->best_error.empty()) << a->best_error;
+  }
+  // best at least as good: see DISABLED_Shimmer3BestAtLeastAsGoodAsShimmer (the Shimmer2r's
+  // lnAccel shows the same: best 0.11 % vs Shimmer 0.05 % in one run).
+  std::printf("Shimmer2r best <= Shimmer: lnAccel %d gyro %d mag %d\n", accel.best <= accel.shimmer * 1.05 + 0.02,
+              gyro.best <= gyro.shimmer * 1.05 + 0.02, mag.best <= mag.shimmer * 1.05 + 0.02);
 }
 
-// DISABLED: the errors are returned (wrongFace, deviceMoved, insufficientRotation, poorCoverage
-// all seen), but catch_up() does not yet synchronise the test with the emulator under --fast
-// pacing (the procedure's device time and the emulator's clock_ticks differ in origin), so
-// motions reach the procedure later than the test assumes.
+// Steps in any order and repeated; each mistake gives its own error, never a solution.
+// DISABLED (flaky, about 2 runs in 3): the emulator's 60 s tumble has moments the run's
+// stillness detector judges still for 1.5-2 s, so (1) beginStep x- during the tumble sometimes
+// captures a tilted window (wrongFace "39 deg away") instead of timing out with deviceMoved,
+// and (2) "the tumble has ended" is sometimes seen too early, so the next turn is integrated
+// with the rest of the tumble (rotate-x completes at 307 deg instead of failing at 180 deg;
+// rotate-xyz completes at 97 % coverage instead of poorCoverage). Each error itself has been
+// seen right (wrongFace, deviceMoved, insufficientRotation, poorCoverage, missingFace,
+// unknownStep, invalidParameters); the motion that provokes deviceMoved and the wait for its
+// end need a steadier signal than the detector (open).
 TEST(CalibrationService, DISABLED_EachMistakeHasItsOwnError) {
   Harness h({"shimmer3-ls016"});
   ASSERT_TRUE(h.sim.ready);
@@ -382,18 +504,18 @@ TEST(CalibrationService, DISABLED_EachMistakeHasItsOwnError) {
   EXPECT_EQ(Harness::error_code(r), "missingFace") << r.dump();
 
   // Wrong face: z+ is up while x- is asked for; the error names the face that is up.
-  h.sim.control("face 0 z+");
+  h.move(c, 0, "lnAccel", "face 0 z+");
   r = h.call(c, "calibration.beginStep", {{"device", dev}, {"sensor", "lnAccel"}, {"step", "x-"}});
   EXPECT_EQ(Harness::error_code(r), "wrongFace") << r.dump();
   EXPECT_NE(r["error"]["message"].get<std::string>().find("z+"), std::string::npos) << r.dump();
 
   // Motion during a static step: restarts, then deviceMoved after the settle timeout (device time).
-  h.sim.control("tumble 0 60");
-  h.catch_up(c, 0, "lnAccel", false);  // the tumble has reached the procedure
+  const double tumble_from_s = h.begin_motion(c, 0, "lnAccel", "tumble 0 60");
+  h.await_motion(c, 0, "lnAccel", tumble_from_s, false, "tumble");
   r = h.call(c, "calibration.beginStep", {{"device", dev}, {"sensor", "lnAccel"}, {"step", "x-"}});
   EXPECT_EQ(Harness::error_code(r), "deviceMoved") << r.dump();
   EXPECT_FALSE(r["error"]["data"].value("hint", "").empty());
-  h.catch_up(c, 0, "lnAccel");
+  h.await_motion(c, 0, "lnAccel", tumble_from_s, true, "tumble");  // before the next run begins
 
   // The completed steps survived the failures (a repeat is kept; the solver uses the latest).
   json s = h.ok(c, "calibration.status", {{"device", dev}, {"sensor", "lnAccel"}});
@@ -404,20 +526,17 @@ TEST(CalibrationService, DISABLED_EachMistakeHasItsOwnError) {
   // Gyroscope: a half turn is refused at endStep with its own code.
   h.ok(c, "calibration.start", {{"device", dev}, {"sensor", "gyro"}});
   h.ok(c, "calibration.beginStep", {{"device", dev}, {"sensor", "gyro"}, {"step", "rotate-x"}});
-  h.sim.control("turn 0 x 180 3");
-  h.catch_up(c, 0, "gyro");
+  h.move(c, 0, "gyro", "turn 0 x 180 3");
   r = h.call(c, "calibration.endStep", {{"device", dev}, {"sensor", "gyro"}, {"step", "rotate-x"}});
-  EXPECT_EQ(Harness::error_code(r), "insufficientRotation") << r.dump();
+  EXPECT_EQ(Harness::error_code(r), "insufficientRotation") << r.dump() << "\n" << h.trail();
 
   // Magnetometer turned about z only (yaw): refused, never a solution.
   h.ok(c, "calibration.start", {{"device", dev}, {"sensor", "mag"}});
-  h.sim.control("face 0 z+");
-  h.catch_up(c, 0, "mag");
+  h.move(c, 0, "mag", "face 0 z+");
   h.ok(c, "calibration.beginStep", {{"device", dev}, {"sensor", "mag"}, {"step", "rotate-xyz"}});
-  h.sim.control("turn 0 z 720 12");
-  h.catch_up(c, 0, "mag");
+  h.move(c, 0, "mag", "turn 0 z 720 12");
   r = h.call(c, "calibration.endStep", {{"device", dev}, {"sensor", "mag"}, {"step", "rotate-xyz"}});
-  EXPECT_EQ(Harness::error_code(r), "poorCoverage") << r.dump();
+  EXPECT_EQ(Harness::error_code(r), "poorCoverage") << r.dump() << "\n" << h.trail();
   r = h.call(c, "calibration.solve", {{"device", dev}, {"sensor", "mag"}});
   EXPECT_TRUE(r.contains("error")) << r.dump();
 

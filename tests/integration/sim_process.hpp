@@ -71,10 +71,12 @@ class SimProcess {
       buffer_.append(buf, std::size_t(n));
     }
   }
-  nlohmann::json command(const std::string& line) {
+  // One command and its reply line. Waits (wait-idle) may need longer than the default: a
+  // missed reply would be taken for the next command's.
+  nlohmann::json command(const std::string& line, int timeout_ms = 5000) {
     const std::string l = line + "\n";
     EXPECT_EQ(::write(stdin_, l.data(), l.size()), ssize_t(l.size()));
-    const std::string r = read_line();
+    const std::string r = read_line(timeout_ms);
     EXPECT_FALSE(r.empty()) << "no reply to " << line;
     return r.empty() ? nlohmann::json{} : nlohmann::json::parse(r);
   }

@@ -16,6 +16,18 @@
 namespace shimmercal::calibration {
 namespace {
 
+TEST(ExploredSpans, ComparesTheAxesInFieldUnits) {
+  const MinMaxSphere ring{Vec3(-400, -400, -40), Vec3(400, 400, 40)};  // a turn about z
+  auto e = explored_spans(ring, nullptr);
+  EXPECT_EQ(e.weakest, 2);
+  EXPECT_EQ(e.largest, 0);
+  EXPECT_NEAR(e.ratio(), 0.1, 1e-12);
+  const Vec3 gains(1100, 1100, 110);  // a z gain ten times smaller: evenly explored after all
+  e = explored_spans(ring, &gains);
+  EXPECT_NEAR(e.ratio(), 1.0, 1e-12);
+  EXPECT_EQ(explored_spans(MinMaxSphere{}, nullptr).ratio(), 0.0);
+}
+
 using sensors::Chip;
 using sensors::Hardware;
 
