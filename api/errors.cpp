@@ -48,6 +48,10 @@ constexpr std::array kCodes = {
     ErrorCodeInfo{"unsupportedBufferSize", -32023, "the device's buffer size is not supported"},
     ErrorCodeInfo{"sensorMissing", -32024, "the model of the device lacks that sensor"},
     ErrorCodeInfo{"invalidRange", -32025, "the sensor has no such range"},
+    ErrorCodeInfo{"deviceRefused", -32026, "the device answered a command with a NACK"},
+    ErrorCodeInfo{"commandNotSupported", -32027, "the firmware does not have that command"},
+    ErrorCodeInfo{"fixedRange", -32028, "the sensor has a single range that cannot be changed"},
+    ErrorCodeInfo{"rangeUnknown", -32029, "the sensor's current range is not known yet"},
 
     ErrorCodeInfo{"stepOutOfOrder", -32030, "the step cannot run in the current state"},
     ErrorCodeInfo{"deviceMoved", -32031, "the device moved during a static step"},
@@ -61,6 +65,26 @@ constexpr std::array kCodes = {
     ErrorCodeInfo{"invalidParameters", -32070, "the calibration parameters are unusable"},
     ErrorCodeInfo{"parameterOutOfRange", -32071, "a parameter does not fit the device's format"},
     ErrorCodeInfo{"writeVerifyFailed", -32072, "the device read back different parameters"},
+    ErrorCodeInfo{"parameterSourceUnavailable", -32073, "no parameters of that source exist for the device"},
+
+    // Devices (continued): responses, the registry, and the link failures of daemon/links.
+    ErrorCodeInfo{"invalidResponse", -32080, "the device sent a response that does not fit the command"},
+    ErrorCodeInfo{"invalidArgument", -32081, "a command argument is outside what the device accepts"},
+    ErrorCodeInfo{"registryWriteFailed", -32082, "the device registry could not be saved"},
+    ErrorCodeInfo{"invalidRegistry", -32083, "the device registry file is unreadable (it was kept aside)"},
+    ErrorCodeInfo{"cancelled", -32084, "the operation was cancelled (disconnect or removal)"},
+    ErrorCodeInfo{"permissionDenied", -32085, "no permission to open the port"},
+    ErrorCodeInfo{"noSuchDevice", -32086, "the port or device path does not exist"},
+    ErrorCodeInfo{"notASerialPort", -32087, "the path is not a serial port"},
+    ErrorCodeInfo{"linkBusy", -32088, "another program has the port open"},
+    ErrorCodeInfo{"hostDown", -32089, "the Bluetooth device or host is down"},
+    ErrorCodeInfo{"hostUnreachable", -32090, "the Bluetooth device or host cannot be reached"},
+    ErrorCodeInfo{"hostNotFound", -32091, "the host name does not resolve"},
+    ErrorCodeInfo{"connectionRefused", -32092, "the device or bridge refused the connection"},
+    ErrorCodeInfo{"linkTimeout", -32093, "the link did not open in time"},
+    ErrorCodeInfo{"bluetoothUnavailable", -32094, "the host has no usable Bluetooth"},
+    ErrorCodeInfo{"linkClosed", -32095, "the link was closed by the other end"},
+    ErrorCodeInfo{"ioError", -32096, "reading or writing the link failed"},
 };
 
 }  // namespace

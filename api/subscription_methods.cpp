@@ -78,7 +78,9 @@ void register_subscription_methods(MethodTable& table, const StreamService& stre
           required_field("kind", Schema::string().one_of({"raw", "calibrated"}).describe(
                                      "raw ADC counts, or calibrated with the parameters in application")),
           optional_field("rate_hz", Schema::number().exclusive_minimum(0).maximum(2048).describe(
-                                        "sampling rate wanted; the device rate when absent")),
+                                        "display rate wanted: every k-th sample, k the largest whole "
+                                        "divisor of the device rate that keeps at least this rate; the device rate "
+                                        "when absent")),
       }),
       .result = Schema::object({
           required_field("subscription", Schema::string()),
@@ -139,6 +141,7 @@ void register_subscription_methods(MethodTable& table, const StreamService& stre
           required_field("seq", Schema::integer().describe("batch counter of the stream; gaps mean coalesced batches")),
           required_field("t0", Schema::number().describe("time of the first sample, seconds on the device clock")),
           required_field("rate_hz", Schema::number()),
+          optional_field("lost", Schema::integer().describe("device packets lost (timestamp gaps) within this batch")),
           required_field("channels", Schema::array(Schema::string())),
           required_field("units", Schema::array(Schema::string())),
           required_field("samples", Schema::array(Schema::array(Schema::number()))

@@ -13,15 +13,20 @@
 #include <filesystem>
 #include <thread>
 
+#include "api/device_methods.hpp"
 #include "api/jsonrpc.hpp"
 #include "api/openrpc.hpp"
 #include "api/server_methods.hpp"
 #include "api/subscription_methods.hpp"
 #include "api/test_methods.hpp"
+#include "core/sim/device_profile.hpp"
+#include "daemon/device_publisher.hpp"
+#include "daemon/devices/device_manager.hpp"
 #include "daemon/logging.hpp"
 #include "daemon/server/iso_time.hpp"
 #include "daemon/server/server.hpp"
 #include "daemon/server/stream_registry.hpp"
+#include "daemon/sim/emulator_host.hpp"
 #include "daemon/systemd_notify.hpp"
 #include "daemon/test_source.hpp"
 
@@ -64,6 +69,33 @@ server::ServerOptions server_options(const Config& c) {
   return o;
 }
 
+// The profiles of --simulate: the configured ones repeating, or a mix of hardware and
+// firmware (Shimmer3 new IMU with CRC, Shimmer3 old IMU on BtStream, Shimmer2r, LogAndStream 1.x).
+Result<std::vector<sim::DeviceProfile>> simulated_profiles(const Config& c) {
+  static const std::vector<std::string> kMix = {"shimmer3-ls016-newimu", "shimmer3-bts07", "shimmer2r-bts12",
+                                                "shimmer3-ls1"};
+  const auto& names = c.simulate_profiles.empty() ? kMix : c.simulate_profiles;
+  std::vector<sim::DeviceProfile> out;
+  for (int i = 0; i < c.simulate; ++i) {
+    std::string name = names[static_cast<std::size_t>(i) % names.size()];
+    sim::ProfileOptions options;
+    constexpr std::string_view kNewImu = "-newimu";
+    if (name.size() > kNewImu.size() && name.ends_with(kNewImu)) {
+      name.resize(name.size() - kNewImu.size());
+      options.new_imu = true;
+    }
+    auto p = sim::make_profile(name, 1000 + static_cast<uint64_t>(i), options);
+    if (!p) {
+      std::string known;
+      for (const auto& n : sim::profile_names()) known += (known.empty() ? "" : ", ") + std::string(n);
+      return make_error("invalidConfig", fmt::format("simulate_profiles: {}", p.error().message),
+                        fmt::format("use {} (add -newimu to a Shimmer3 LogAndStream profile for the newer chips)", known));
+    }
+    out.push_back(std::move(*p));
+  }
+  return out;
+}
+
 // server.info's view of the process.
 class Status final : public api::ServerService {
  public:
@@ -103,11 +135,13 @@ class Status final : public api::ServerService {
   std::string iso_started_ = server::iso8601_utc(std::chrono::system_clock::now());
 };
 
-Result<void> prepare_state_dir(std::string& dir) {
-  if (dir.empty()) {
-    // systemd's StateDirectory= exports the path (possibly several, colon-separated).
-    if (const char* env = std::getenv("STATE_DIRECTORY")) dir = std::string(env).substr(0, std::string(env).find(':'));
-  }
+// systemd's StateDirectory= exports the path (possibly several, colon-separated).
+void resolve_state_dir(std::string& dir) {
+  if (!dir.empty()) return;
+  if (const char* env = std::getenv("STATE_DIRECTORY")) dir = std::string(env).substr(0, std::string(env).find(':'));
+}
+
+Result<void> prepare_state_dir(const std::string& dir) {
   if (dir.empty()) return {};
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
@@ -126,9 +160,16 @@ Result<void> prepare_state_dir(std::string& dir) {
 
 struct Daemon::Impl {
   explicit Impl(Config c) : config(std::move(c)), status(config, hub), log(make_logger("daemon")) {
+    resolve_state_dir(config.state_dir);
     io = std::make_unique<net::io_context>(config.io_threads);
+    devices::ManagerOptions device_options;
+    device_options.state_dir = config.state_dir;
+    device_manager = std::make_unique<devices::DeviceManager>(io->get_executor(), std::move(device_options));
+    publisher = std::make_unique<DevicePublisher>(*device_manager, hub, streams,
+                                                  std::chrono::milliseconds(config.stream_batch_ms));
     api::register_server_methods(table, status);
-    api::register_subscription_methods(table, streams);
+    api::register_subscription_methods(table, *publisher);
+    api::register_device_methods(table, *device_manager, &app_parameters);
     if (config.test_source) {
       test = std::make_unique<TestSource>(*io, hub, streams);
       api::register_test_methods(table, *test);
@@ -145,6 +186,10 @@ struct Daemon::Impl {
     watchdog_timer.reset();
     drain_timer.reset();
     server.reset();
+    if (publisher) publisher->stop();
+    emulator.reset();
+    publisher.reset();
+    device_manager.reset();
     test.reset();
     io.reset();
   }
@@ -180,6 +225,8 @@ struct Daemon::Impl {
     }
     draining = true;
     log->info("{}: draining (finishing in-flight requests, closing connections)", ::strsignal(signal_number));
+    device_manager->shutdown([] {});
+    if (emulator) emulator->stop();
     systemd::stopping("draining connections");
     signals->async_wait([this](const boost::system::error_code& ec, int n) {
       if (!ec) begin_drain(n);
@@ -243,8 +290,9 @@ struct Daemon::Impl {
     metrics.gauge("shimmercal_build_info", "version of the running daemon", {{"version", SHIMMERCAL_VERSION}}).set(1);
     if (auto started = server->start(); !started) return fail(started.error());
 
-    // Emulated devices (--simulate N, from daemon/sim) start here, once the emulator host
-    // lands; they register their streams with `streams` and publish on `hub`.
+    device_manager->load();
+    publisher->start();
+    if (auto r = start_simulation(); !r) return fail(r.error());
 
     signals = std::make_unique<net::signal_set>(*io, SIGTERM, SIGINT);
     signals->async_wait([this](const boost::system::error_code& ec, int n) {
@@ -270,6 +318,44 @@ struct Daemon::Impl {
     return 0;
   }
 
+  // --simulate N: the emulator host on this io_context, each device on a pseudo-terminal
+  // behind a stable symlink (a dropped link re-creates the pty; the symlink follows), and
+  // registered through the same tty link path a lab device takes.
+  Result<void> start_simulation() {
+    if (config.simulate <= 0) return {};
+    auto profiles = simulated_profiles(config);
+    if (!profiles) return profiles.error();
+    simhost::EmulatorOptions o;
+    o.devices = std::move(*profiles);
+    o.pty = true;
+    if (!config.state_dir.empty()) {
+      o.pty_dir = (std::filesystem::path(config.state_dir) / "simulated").string();
+    } else {
+      std::string pattern = (std::filesystem::temp_directory_path() / "shimmercald-sim-XXXXXX").string();
+      if (!::mkdtemp(pattern.data()))
+        return make_error("stateDirUnavailable", "cannot create a directory for the emulated devices' ptys",
+                          "set --state-dir");
+      o.pty_dir = pattern;
+    }
+    std::error_code ec;
+    std::filesystem::create_directories(o.pty_dir, ec);
+    if (config.simulate_control_port >= 0) o.control_port = static_cast<uint16_t>(config.simulate_control_port);
+    o.fast = config.simulate_fast;
+    auto host = simhost::EmulatorHost::create(*io, std::move(o));
+    if (!host) return host.error();
+    emulator = std::move(*host);
+    emulator->start();
+    if (const auto port = emulator->control_port()) log->info("emulator control on 127.0.0.1:{}", *port);
+    for (const auto& e : emulator->endpoints()) {
+      const std::string id = fmt::format("sim-{}", e.index + 1);
+      auto r = device_manager->add_ephemeral("tty://" + (e.pty_link.empty() ? e.pty : e.pty_link),
+                                      fmt::format("emulated {} ({})", e.profile, e.firmware), id);
+      if (!r) return r.error();
+      log->info("emulated device {}: {}, {} on {}", id, e.profile, e.firmware, e.pty_link.empty() ? e.pty : e.pty_link);
+    }
+    return {};
+  }
+
   int fail(const Error& e) {
     log->error("{}{}", e.message, e.hint.empty() ? "" : " (" + e.hint + ")");
     systemd::status("failed: " + e.message);
@@ -285,6 +371,10 @@ struct Daemon::Impl {
   std::unique_ptr<api::Dispatcher> dispatcher;
   std::unique_ptr<net::io_context> io;
   std::unique_ptr<TestSource> test;
+  std::unique_ptr<devices::DeviceManager> device_manager;
+  std::unique_ptr<DevicePublisher> publisher;
+  const api::AppParameterSource* app_parameters = nullptr;  // set by the calibration service
+  std::unique_ptr<simhost::EmulatorHost> emulator;
   std::unique_ptr<server::Server> server;
   std::unique_ptr<net::signal_set> signals;
   std::unique_ptr<net::steady_timer> watchdog_timer;

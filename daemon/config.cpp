@@ -99,6 +99,18 @@ Key list_key(std::string name, std::string hint, std::vector<std::string> Config
              }};
 }
 
+Key bool_key(std::string name, bool Config::*member, std::string help) {
+  return Key{name, "", std::move(help),
+             [member](const Config& c) { return c.*member ? std::string("true") : std::string("false"); },
+             [member](Config& c, const std::string& v) -> Result<void> {
+               if (v == "true" || v == "1" || v == "yes") c.*member = true;
+               else if (v == "false" || v == "0" || v == "no") c.*member = false;
+               else return bad_value(fmt::format("\"{}\" is not true or false", v));
+               return {};
+             },
+             true};
+}
+
 const std::vector<Key>& keys() {
   static const std::vector<Key> table = [] {
     std::vector<Key> k;
@@ -154,16 +166,21 @@ const std::vector<Key>& keys() {
                         "time to read one HTTP request or write one response (also the keep-alive idle time)"));
     k.push_back(int_key("drain_timeout_ms", &Config::drain_timeout_ms, 0, 600000,
                         "on SIGTERM, how long in-flight requests may take before connections are cut"));
-    Key test{"test_source", "", "enable the test.* methods (a test event and data source); never in production",
-             [](const Config& c) { return c.test_source ? std::string("true") : std::string("false"); },
-             [](Config& c, const std::string& v) -> Result<void> {
-               if (v == "true" || v == "1" || v == "yes") c.test_source = true;
-               else if (v == "false" || v == "0" || v == "no") c.test_source = false;
-               else return bad_value(fmt::format("\"{}\" is not true or false", v));
-               return {};
-             },
-             true};
-    k.push_back(std::move(test));
+    k.push_back(bool_key("test_source", &Config::test_source,
+                         "enable the test.* methods (a test event and data source); never in production"));
+    k.push_back(int_key("stream_batch_ms", &Config::stream_batch_ms, 20, 100,
+                        "time of samples one stream.data notification carries"));
+    k.push_back(int_key("simulate", &Config::simulate, 0, 64,
+                        "start N emulated Shimmers in-process, on pseudo-terminals, and register them (sim-1 ...); "
+                        "for demos and tests"));
+    k.push_back(list_key("simulate_profiles", "PROFILE,...", &Config::simulate_profiles,
+                         "profiles of the emulated devices, repeating (shimmer3-ls016, shimmer3-ls016-newimu, "
+                         "shimmer3-ls1, shimmer3-bts07, shimmer2r-bts12); empty: a mix of them"));
+    k.push_back(int_key("simulate_control_port", &Config::simulate_control_port, -1, 65535,
+                        "emulator control channel (docs/emulator.md) on 127.0.0.1:PORT; 0 picks a free port "
+                        "(logged), -1: none"));
+    k.push_back(bool_key("simulate_fast", &Config::simulate_fast,
+                         "emulated devices stream as fast as the daemon reads instead of in real time"));
     return k;
   }();
   return table;

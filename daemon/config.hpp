@@ -35,6 +35,11 @@ struct Config {
   int http_timeout_ms = 30000;
   int drain_timeout_ms = 10000;
   bool test_source = false;
+  int stream_batch_ms = 25;         // time covered by one stream.data notification
+  int simulate = 0;                 // emulated devices started in-process (0: none)
+  std::vector<std::string> simulate_profiles;  // their profiles, repeating; empty: a mix
+  int simulate_control_port = -1;   // emulator control channel on 127.0.0.1 (0: any free port, -1: none)
+  bool simulate_fast = false;       // emulated devices stream as fast as read (tests), not in real time
 };
 
 enum class Action { Run, Help, Version, PrintOpenRpc, PrintApiDoc, PrintConfigDoc };

@@ -820,7 +820,9 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
   awaitable<Result<void>> op_stop() {
     if (auto c = require_connected(); !c) co_return c.error();
     streaming_wanted = false;
-    if (state != DeviceState::Streaming) co_return Result<void>{};
+    if (state != DeviceState::Streaming)
+      co_return make_error("notStreaming", fmt::format("device {} is not streaming", record.id),
+                           "start it with device.startStreaming");
     co_return co_await stop_stream();
   }
 

@@ -16,3 +16,13 @@ if(TARGET server_load_bench)
   target_link_libraries(server_load_bench PRIVATE Threads::Threads)
   add_dependencies(server_load_bench shimmercald)
 endif()
+
+# daemon_load: its own program (not Google Benchmark): the real daemon with a separate
+# shimmer-sim process streaming and WebSocket subscribers; prints throughput, CPU, latency, drops and RSS.
+add_executable(daemon_load daemon_load.cpp)
+target_compile_definitions(daemon_load PRIVATE
+  SHIMMERCAL_BINARY_DIR="${PROJECT_BINARY_DIR}" SHIMMERCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(daemon_load PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
+target_link_libraries(daemon_load PRIVATE Boost::headers nlohmann_json::nlohmann_json Threads::Threads GTest::gtest
+  shimmercal_warnings)
+add_dependencies(daemon_load shimmercald shimmer-sim)

@@ -33,6 +33,23 @@ TEST(ConfigTest, FlagsInBothForms) {
   EXPECT_EQ(parse_command_line({"--print-openrpc"})->action, Action::PrintOpenRpc);
 }
 
+TEST(ConfigTest, SimulationAndStreamKeys) {
+  auto cl = parse_command_line({"--simulate", "3", "--simulate-profiles", "shimmer3-ls1,shimmer2r-bts12",
+                                "--simulate-control-port", "0", "--simulate-fast", "--stream-batch-ms", "50"});
+  ASSERT_TRUE(cl.ok()) << cl.error().message;
+  EXPECT_EQ(cl->config.simulate, 3);
+  EXPECT_EQ(cl->config.simulate_profiles, (std::vector<std::string>{"shimmer3-ls1", "shimmer2r-bts12"}));
+  EXPECT_EQ(cl->config.simulate_control_port, 0);
+  EXPECT_TRUE(cl->config.simulate_fast);
+  EXPECT_EQ(cl->config.stream_batch_ms, 50);
+  const auto defaults = parse_command_line({});
+  EXPECT_EQ(defaults->config.simulate, 0);
+  EXPECT_EQ(defaults->config.simulate_control_port, -1);
+  EXPECT_EQ(defaults->config.stream_batch_ms, 25);
+  EXPECT_EQ(parse_command_line({"--simulate", "65"}).error().message, "--simulate: 65 is outside 0..64");
+  EXPECT_EQ(parse_command_line({"--stream-batch-ms", "10"}).error().message, "--stream-batch-ms: 10 is outside 20..100");
+}
+
 TEST(ConfigTest, FlagErrorsNameTheFlag) {
   struct Case {
     std::vector<std::string> args;

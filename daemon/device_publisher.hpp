@@ -1,0 +1,50 @@
+#pragma once
+// DevicePublisher: the devices' side of the push API. It puts every device event on the
+// hub's event topics, and attaches one sample sink per device (the sample sink is the only
+// way samples leave a connection) that turns decoded samples into `stream.data` batches on
+// the topics stream/<device>/raw and stream/<device>/calibrated, for the server's
+// StreamRegistry / NotificationHub / slow-client policy to deliver. Nothing is built for a
+// topic nobody subscribes to.
+//
+// It is also the StreamService stream.subscribe asks: the StreamRegistry first (the test
+// source, devices whose samples flow), then the device service, so a client can subscribe
+// right after device.startStreaming, and a device that exists but does not stream gets
+// notStreaming rather than deviceNotFound.
+#include <chrono>
+#include <memory>
+#include <vector>
+
+#include "api/device_service.hpp"
+#include "api/subscription_methods.hpp"
+#include "daemon/server/notification_hub.hpp"
+#include "daemon/server/stream_registry.hpp"
+
+namespace shimmercal::daemon {
+
+// The channels of a stream of these sensors: lnAccelX.. per sensor, units "counts" (raw) or
+// the sensor's calibrated unit.
+std::vector<api::StreamChannel> stream_channels(const std::vector<api::SensorStream>& sensors, bool calibrated);
+
+class DevicePublisher final : public api::StreamService {
+ public:
+  // `batch`: the time one stream.data notification covers (20..100 ms).
+  DevicePublisher(api::DeviceService& devices, server::NotificationHub& hub, server::StreamRegistry& streams,
+                  std::chrono::milliseconds batch);
+  ~DevicePublisher() override;
+  DevicePublisher(const DevicePublisher&) = delete;
+  DevicePublisher& operator=(const DevicePublisher&) = delete;
+
+  // Listens to device events and attaches to every registered device (and later ones).
+  void start();
+  // Detaches everything (before the device service goes).
+  void stop();
+
+  Result<api::StreamInfo> find_stream(const std::string& device, const std::string& kind,
+                                      std::optional<double> rate_hz) const override;
+
+ private:
+  struct State;
+  std::shared_ptr<State> state_;
+};
+
+}  // namespace shimmercal::daemon
