@@ -61,6 +61,12 @@ constexpr std::array kCodes = {
     ErrorCodeInfo{"invalidParameters", -32070, "the calibration parameters are unusable"},
     ErrorCodeInfo{"parameterOutOfRange", -32071, "a parameter does not fit the device's format"},
     ErrorCodeInfo{"writeVerifyFailed", -32072, "the device read back different parameters"},
+
+    ErrorCodeInfo{"historyNotFound", -32090, "no history entry with that id"},
+    ErrorCodeInfo{"historyUnavailable", -32091, "the history database cannot be read or written"},
+    ErrorCodeInfo{"historyCorrupt", -32092, "a stored history entry cannot be read back"},
+    ErrorCodeInfo{"historyTooNew", -32093, "the history file was written by a newer shimmercald"},
+    ErrorCodeInfo{"invalidHistoryEntry", -32094, "a run handed to the history is incomplete"},
 };
 
 }  // namespace

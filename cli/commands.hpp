@@ -32,6 +32,7 @@ class Args {
 
 int run_solve(Args& args);
 int run_simulate(Args& args);
+int run_history(Args& args);
 void print_help(std::string_view topic);
 
 }  // namespace shimmercal::cli

@@ -56,7 +56,7 @@ std::vector<std::string> Args::rest() {
 }
 
 void print_help(std::string_view topic) {
-  if (topic != "solve" && topic != "simulate") topic = {};
+  if (topic != "solve" && topic != "simulate" && topic != "history") topic = {};
   if (topic.empty())
     std::puts("shimmercal: offline calibration of Shimmer IMUs from run recordings\n");
   if (topic.empty() || topic == "solve") {
@@ -91,8 +91,20 @@ void print_help(std::string_view topic) {
   --comment TEXT     stored in the recording header
 )");
   }
+  if (topic.empty() || topic == "history") {
+    std::puts(R"(shimmercal history list [--device ID] [--sensor S] [--limit N] [--before ID] [--json] (--state-dir DIR | --file FILE)
+shimmercal history show ID [--recording] (--state-dir DIR | --file FILE)
+shimmercal history resolve ID [--method shimmer|best|both] (--state-dir DIR | --file FILE)
+
+  Reads shimmercald's calibration history (DIR/history.sqlite) read-only; the daemon may be
+  running. list: newest first, --before ID pages back. show: the entry as JSON (history.get),
+  or with --recording only its run recording, for `shimmercal solve`. resolve: solves the
+  stored run again and prints the solutions side by side with the stored one (JSON, as
+  history.resolve).
+)");
+  }
   if (topic.empty()) {
-    std::puts(R"(shimmercal --help | shimmercal help [solve|simulate]
+    std::puts(R"(shimmercal --help | shimmercal help [solve|simulate|history]
 
 Exit status: 0 when at least one method produced a solution (or the command succeeded),
 1 when nothing was solved or an input could not be read, 2 on a usage error.)");
@@ -119,6 +131,7 @@ int main(int argc, char** argv) {
   }
   if (command == "solve") return run_solve(args);
   if (command == "simulate") return run_simulate(args);
-  std::fprintf(stderr, "shimmercal: unknown command \"%s\" (solve, simulate, help)\n", argv[1]);
+  if (command == "history") return run_history(args);
+  std::fprintf(stderr, "shimmercal: unknown command \"%s\" (solve, simulate, history, help)\n", argv[1]);
   return kExitUsage;
 }

@@ -9,6 +9,7 @@
 
 #include "cli/commands.hpp"
 #include "core/calibration/captures.hpp"
+#include "core/calibration/side_by_side.hpp"
 #include "core/calibration/solver.hpp"
 #include "core/formats/recording.hpp"
 #include "core/formats/solution_json.hpp"
@@ -76,18 +77,6 @@ void print_solution(const Solution& s) {
   }
 }
 
-nlohmann::json device_summary(const CalibrationRun& run) {
-  nlohmann::json d{{"id", run.device.id},
-                   {"hardware", std::string(sensors::hardware_name(run.device.hardware))},
-                   {"firmware", run.device.firmware},
-                   {"rate_hz", run.device.rate_hz}};
-  if (const auto ds = calibration::datasheet_for(run.device, run.sensor)) {
-    d["chip"] = std::string(sensors::chip_name(ds->chip));
-    d["range"] = ds->range_label();
-  }
-  return d;
-}
-
 void print_header(const std::string& path, const CalibrationRun& run) {
   std::printf("recording  %s\n", path.c_str());
   std::printf("device     %s  %s  %s  %g Hz\n", run.device.id.c_str(),
@@ -100,31 +89,6 @@ void print_header(const std::string& path, const CalibrationRun& run) {
   std::string steps;
   for (const auto& s : run.steps) steps += fmt::format("{}{} ({})", steps.empty() ? "" : ", ", s.step, s.of(run.sensor).size());
   std::printf("steps      %s\n\n", steps.empty() ? "none" : steps.c_str());
-}
-
-// The calibrated alignment of the reference accelerometer from a --with recording that
-// has the six faces, solved with `method` (falling back to the Shimmer method).
-std::optional<calibration::CalibrationParameters> alignment_reference(const CalibrationRun& run,
-                                                                      const std::vector<CalibrationRun>& others,
-                                                                      Method method, std::vector<std::string>& notes) {
-  const auto ref = calibration::alignment_reference_sensor(run.device.hardware);
-  if (!ref) return std::nullopt;
-  for (const auto& other : others) {
-    if (!other.latest("x+")) continue;  // not a face run
-    CalibrationRun acc = other;
-    acc.sensor = *ref;
-    auto sol = calibration::solve(acc, method);
-    if (!sol && method != Method::Shimmer) sol = calibration::solve(acc, Method::Shimmer);
-    if (!sol) {
-      notes.push_back(fmt::format("the {} of the --with recording could not be solved ({}): {}",
-                                  sensors::sensor_api_name(*ref), sol.error().code, sol.error().message));
-      continue;
-    }
-    if (other.device.id != run.device.id)
-      notes.push_back(fmt::format("the --with recording is of device {}, not {}", other.device.id, run.device.id));
-    return sol->parameters;
-  }
-  return std::nullopt;
 }
 
 }  // namespace
@@ -180,38 +144,24 @@ int run_solve(Args& args) {
     others.push_back(std::move(*o));
   }
 
-  nlohmann::json solutions = nlohmann::json::array();
-  if (!json_out) print_header(path, run);
+  const auto outcomes = calibration::solve_side_by_side(run, methods, others);
   int solved = 0;
-  for (Method m : methods) {
-    calibration::SolveContext ctx;
-    std::vector<std::string> notes;
-    if (run.sensor == SensorKind::Mag) ctx.alignment_reference = alignment_reference(run, others, m, notes);
-    for (const auto& o : others) ctx.related_runs.push_back(&o);
-    auto sol = calibration::solve(run, m, ctx);
-    const std::string name(calibration::method_name(m));
-    if (sol) ++solved;
-    if (json_out) {
-      nlohmann::json entry = sol ? formats::solution_to_json(*sol)
-                                 : nlohmann::json{{"method", name}, {"error", formats::error_to_json(sol.error())}};
-      if (!notes.empty()) entry["notes"] = notes;
-      solutions.push_back(entry);
-    } else {
-      for (const auto& n : notes) std::printf("note: %s\n", n.c_str());
-      if (sol)
-        print_solution(*sol);
+  for (const auto& o : outcomes) solved += o.solution ? 1 : 0;
+  if (json_out) {
+    nlohmann::json report = formats::side_by_side_to_json(run, outcomes);
+    report["recording"] = path;
+    std::cout << report.dump(2) << '\n';
+  } else {
+    print_header(path, run);
+    for (const auto& o : outcomes) {
+      for (const auto& n : o.notes) std::printf("note: %s\n", n.c_str());
+      if (o.solution)
+        print_solution(*o.solution);
       else
-        print_error(name + " method", sol.error());
+        print_error(std::string(calibration::method_name(o.method)) + " method", o.solution.error());
       std::printf("\n");
     }
   }
-  if (json_out)
-    std::cout << nlohmann::json{{"recording", path},
-                                {"sensor", std::string(sensors::sensor_api_name(run.sensor))},
-                                {"device", device_summary(run)},
-                                {"solutions", solutions}}
-                     .dump(2)
-              << '\n';
   return solved > 0 ? kExitOk : kExitFailed;
 }
 

@@ -3,6 +3,7 @@
 add_subdirectory(links)
 add_subdirectory(sim)
 add_subdirectory(server)
+add_subdirectory(storage)
 
 include(GNUInstallDirs)
 
@@ -10,7 +11,7 @@ include(GNUInstallDirs)
 # notification, the test source, start-up and shutdown), kept apart from main.cpp so that
 # tests can link it.
 add_library(shimmercald_lib STATIC app.cpp config.cpp logging.cpp systemd_notify.cpp test_source.cpp)
-target_link_libraries(shimmercald_lib PUBLIC shimmercal_server PkgConfig::LIBSYSTEMD PRIVATE shimmercal_warnings)
+target_link_libraries(shimmercald_lib PUBLIC shimmercal_server shimmercal_storage PkgConfig::LIBSYSTEMD PRIVATE shimmercal_warnings)
 target_compile_definitions(shimmercald_lib PRIVATE
   SHIMMERCAL_VERSION="${PROJECT_VERSION}"
   SHIMMERCAL_DEFAULT_WEB_ROOT="${CMAKE_INSTALL_FULL_DATADIR}/shimmercal/web")

@@ -7,12 +7,16 @@
 #include <boost/asio/post.hpp>
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
+#include <boost/asio/thread_pool.hpp>
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <mutex>
+#include <optional>
 #include <thread>
 
+#include "api/history_methods.hpp"
 #include "api/jsonrpc.hpp"
 #include "api/openrpc.hpp"
 #include "api/server_methods.hpp"
@@ -22,6 +26,7 @@
 #include "daemon/server/iso_time.hpp"
 #include "daemon/server/server.hpp"
 #include "daemon/server/stream_registry.hpp"
+#include "daemon/storage/history_store.hpp"
 #include "daemon/systemd_notify.hpp"
 #include "daemon/test_source.hpp"
 
@@ -103,6 +108,48 @@ class Status final : public api::ServerService {
   std::string iso_started_ = server::iso8601_utc(std::chrono::system_clock::now());
 };
 
+// The history as the method table and the calibration service see it from construction on:
+// it forwards to the store once run() has opened it, and answers historyUnavailable before
+// (and after it closed).
+class HistoryHandle final : public api::HistorySink, public api::HistoryService {
+ public:
+  void attach(std::unique_ptr<storage::HistoryStore> store) {
+    std::lock_guard lock(mutex_);
+    store_ = std::move(store);
+  }
+  std::unique_ptr<storage::HistoryStore> detach() {
+    std::lock_guard lock(mutex_);
+    return std::move(store_);
+  }
+
+  Result<int64_t> record(const api::HistoryEntry& entry) override {
+    std::lock_guard lock(mutex_);
+    if (!store_) return unavailable();
+    return store_->record(entry);
+  }
+  Result<api::HistoryPage> list(const api::HistoryQuery& q) const override {
+    std::lock_guard lock(mutex_);
+    if (!store_) return unavailable();
+    return store_->list(q);
+  }
+  Result<api::HistoryRecord> get(int64_t id, bool with_recording) const override {
+    std::lock_guard lock(mutex_);
+    if (!store_) return unavailable();
+    return store_->get(id, with_recording);
+  }
+  bool persistent() const override {
+    std::lock_guard lock(mutex_);
+    return store_ && store_->persistent();
+  }
+
+ private:
+  static Error unavailable() {
+    return make_error("historyUnavailable", "the history is not open", "the daemon is starting or stopping; try again");
+  }
+  mutable std::mutex mutex_;
+  std::unique_ptr<storage::HistoryStore> store_;
+};
+
 Result<void> prepare_state_dir(std::string& dir) {
   if (dir.empty()) {
     // systemd's StateDirectory= exports the path (possibly several, colon-separated).
@@ -129,6 +176,7 @@ struct Daemon::Impl {
     io = std::make_unique<net::io_context>(config.io_threads);
     api::register_server_methods(table, status);
     api::register_subscription_methods(table, streams);
+    api::register_history_methods(table, history, history_runner());
     if (config.test_source) {
       test = std::make_unique<TestSource>(*io, hub, streams);
       api::register_test_methods(table, *test);
@@ -147,6 +195,38 @@ struct Daemon::Impl {
     server.reset();
     test.reset();
     io.reset();
+    close_history();
+  }
+
+  api::BlockingRunner history_runner() {
+    return [this](std::function<void()> job) {
+      if (history_worker) net::post(*history_worker, std::move(job));
+      else job();
+    };
+  }
+
+  // The history's file lives in the state directory; without one it is kept in memory (and
+  // said so), so a calibration never fails for want of a place to keep its record.
+  Result<void> open_history() {
+    const std::string path = config.state_dir.empty() ? std::string(":memory:") : storage::history_path(config.state_dir);
+    std::vector<std::string> notices;
+    auto store = storage::HistoryStore::open(path, {}, &notices);
+    for (const auto& n : notices) log->warn("{}", n);
+    if (!store) return store.error();
+    if ((*store)->persistent()) log->info("history {} (schema {})", path, (*store)->schema_version());
+    else log->warn("no state directory: the calibration history is kept in memory only (set --state-dir)");
+    history.attach(std::move(*store));
+    history_worker.emplace(1);
+    return {};
+  }
+
+  // Waits for history work in progress, then closes the file (the WAL is checkpointed).
+  void close_history() {
+    if (history_worker) {
+      history_worker->join();
+      history_worker.reset();
+    }
+    if (history.detach()) log->info("history closed");
   }
 
   api::DispatchObserver observer() {
@@ -222,6 +302,7 @@ struct Daemon::Impl {
     }
     if (auto r = prepare_state_dir(config.state_dir); !r) return fail(r.error());
     if (!config.state_dir.empty()) log->info("state directory {}", config.state_dir);
+    if (auto r = open_history(); !r) return fail(r.error());
 
     const std::string web_root = config.web_root.empty() ? std::string(SHIMMERCAL_DEFAULT_WEB_ROOT) : config.web_root;
     server::StaticFiles files;
@@ -266,6 +347,7 @@ struct Daemon::Impl {
     io->run();
     for (auto& t : threads) t.join();
     server->stopped();
+    close_history();
     log->info("stopped");
     return 0;
   }
@@ -281,6 +363,8 @@ struct Daemon::Impl {
   server::NotificationHub hub;
   server::StreamRegistry streams;
   Status status;
+  HistoryHandle history;
+  std::optional<net::thread_pool> history_worker;  // history.* work: disk reads and re-solves
   api::MethodTable table;
   std::unique_ptr<api::Dispatcher> dispatcher;
   std::unique_ptr<net::io_context> io;
@@ -296,6 +380,8 @@ struct Daemon::Impl {
 Daemon::Daemon(Config config) : impl_(std::make_unique<Impl>(std::move(config))) {}
 Daemon::~Daemon() = default;
 const api::MethodTable& Daemon::methods() const { return impl_->table; }
+api::HistorySink& Daemon::history_sink() { return impl_->history; }
+api::BlockingRunner Daemon::history_runner() { return impl_->history_runner(); }
 int Daemon::run() { return impl_->run(); }
 
 }  // namespace shimmercal::daemon

@@ -5,6 +5,8 @@
 #include <memory>
 
 #include "api/dispatcher.hpp"
+#include "api/history_methods.hpp"
+#include "api/history_sink.hpp"
 #include "daemon/config.hpp"
 
 namespace shimmercal::daemon {
@@ -17,6 +19,13 @@ class Daemon {
   Daemon& operator=(const Daemon&) = delete;
 
   const api::MethodTable& methods() const;
+  // Where the calibration service records every solved run (the SQLite history in the state
+  // directory once run() has opened it; historyUnavailable before). Thread-safe; a record()
+  // blocks the caller for one durable transaction (tens of ms, mostly fsync,
+  // docs/performance.md), so call it through history_runner(), not on an I/O thread.
+  api::HistorySink& history_sink();
+  // Runs a job on the history's worker thread (inline before run() started it).
+  api::BlockingRunner history_runner();
   // Serves until drained after SIGTERM/SIGINT (exit code 0) or a start-up failure (1). A
   // second signal during the drain ends the process at once (128 + signal).
   int run();

@@ -126,8 +126,9 @@ const std::vector<Key>& keys() {
                            "directory of the dashboard's static files; empty: the installed dashboard "
                            "(DATADIR/shimmercal/web)"));
     k.push_back(string_key("state_dir", "DIR", &Config::state_dir,
-                           "directory for persistent state (device registry, history); created if missing; "
-                           "defaults to $STATE_DIRECTORY under systemd"));
+                           "directory for persistent state (device registry, the calibration history "
+                           "history.sqlite); created if missing; defaults to $STATE_DIRECTORY under systemd; "
+                           "without one the history is kept in memory only"));
     k.push_back(string_key("log_level", "LEVEL", &Config::log_level, "trace, debug, info, warn, error or off",
                            {"trace", "debug", "info", "warn", "error", "off"}));
     k.push_back(string_key("log_target", "TARGET", &Config::log_target,

@@ -8,11 +8,14 @@ target_link_libraries(unit_tests PRIVATE shimmercal_core shimmercal_api shimmerc
 target_compile_definitions(unit_tests PRIVATE SHIMMERCAL_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 gtest_discover_tests(unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS unit)
 
-# Unit tests for the pure parts of daemon libraries (error mapping, name rules): no I/O.
+# Unit tests for daemon libraries: pure parts (error mapping, name rules) and the SQLite
+# history on real files in a temporary directory.
 file(GLOB DAEMON_UNIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/daemon/*.cpp)
 if(DAEMON_UNIT_SOURCES)
   add_executable(daemon_unit_tests ${DAEMON_UNIT_SOURCES})
-  target_link_libraries(daemon_unit_tests PRIVATE shimmercal_links GTest::gtest_main shimmercal_warnings)
+  target_link_libraries(daemon_unit_tests PRIVATE shimmercal_links shimmercal_storage SQLite::SQLite3 GTest::gtest_main
+    shimmercal_warnings)
+  target_compile_definitions(daemon_unit_tests PRIVATE SHIMMERCAL_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
   gtest_discover_tests(daemon_unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60 LABELS unit)
 endif()
 

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/calibration/captures.hpp"
 #include "core/calibration/errors.hpp"
 
 namespace shimmercal::formats {
@@ -94,5 +95,34 @@ json solution_to_json(const calibration::Solution& s) {
 }
 
 json error_to_json(const Error& e) { return json{{"code", e.code}, {"message", e.message}, {"hint", e.hint}}; }
+
+json device_summary_to_json(const calibration::CalibrationRun& run) {
+  json d{{"id", run.device.id},
+         {"hardware", std::string(sensors::hardware_name(run.device.hardware))},
+         {"firmware", run.device.firmware},
+         {"rate_hz", run.device.rate_hz}};
+  if (const auto ds = calibration::datasheet_for(run.device, run.sensor)) {
+    d["chip"] = std::string(sensors::chip_name(ds->chip));
+    d["range"] = ds->range_label();
+  }
+  return d;
+}
+
+json outcome_to_json(const calibration::MethodOutcome& outcome) {
+  json entry = outcome.solution ? solution_to_json(*outcome.solution)
+                                : json{{"method", std::string(calibration::method_name(outcome.method))},
+                                       {"error", error_to_json(outcome.solution.error())}};
+  if (!outcome.notes.empty()) entry["notes"] = outcome.notes;
+  return entry;
+}
+
+json side_by_side_to_json(const calibration::CalibrationRun& run,
+                          const std::vector<calibration::MethodOutcome>& outcomes) {
+  json solutions = json::array();
+  for (const auto& o : outcomes) solutions.push_back(outcome_to_json(o));
+  return json{{"sensor", std::string(sensors::sensor_api_name(run.sensor))},
+              {"device", device_summary_to_json(run)},
+              {"solutions", std::move(solutions)}};
+}
 
 }  // namespace shimmercal::formats

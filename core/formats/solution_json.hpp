@@ -6,6 +6,8 @@
 #include <vector>
 
 #include "core/calibration/parameters.hpp"
+#include "core/calibration/run.hpp"
+#include "core/calibration/side_by_side.hpp"
 #include "core/calibration/solution.hpp"
 #include "core/util/error.hpp"
 
@@ -24,5 +26,15 @@ nlohmann::json error_to_json(const Error& e);
 // [{name, value, unit, description}] and [{code, message, hint}], as in a solution.
 nlohmann::json figures_to_json(const std::vector<calibration::QualityFigure>& figures);
 nlohmann::json warnings_to_json(const std::vector<calibration::Warning>& warnings);
+
+// {id, hardware, firmware, rate_hz, chip?, range?}: the device and the calibrated sensor's
+// chip and range label, when known.
+nlohmann::json device_summary_to_json(const calibration::CalibrationRun& run);
+// One method's outcome: the solution, or {method, error}; `notes` when there are any.
+nlohmann::json outcome_to_json(const calibration::MethodOutcome& outcome);
+// {sensor, device, solutions: [outcome...]}: a run solved side by side
+// (calibration::solve_side_by_side).
+nlohmann::json side_by_side_to_json(const calibration::CalibrationRun& run,
+                                    const std::vector<calibration::MethodOutcome>& outcomes);
 
 }  // namespace shimmercal::formats

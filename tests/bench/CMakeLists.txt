@@ -16,3 +16,8 @@ if(TARGET server_load_bench)
   target_link_libraries(server_load_bench PRIVATE Threads::Threads)
   add_dependencies(server_load_bench shimmercald)
 endif()
+
+if(TARGET history_bench)
+  target_link_libraries(history_bench PRIVATE shimmercal_storage)
+  target_compile_definitions(history_bench PRIVATE SHIMMERCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

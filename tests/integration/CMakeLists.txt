@@ -37,3 +37,7 @@ target_compile_definitions(shimmer_sim_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_F
 shimmercal_integration_test(server_test SOURCES server_test.cpp
   LIBS Boost::headers nlohmann_json::nlohmann_json Threads::Threads TIMEOUT 120)
 add_dependencies(server_test shimmercald)
+# history: history.* over HTTP with a history file seeded through the store.
+shimmercal_integration_test(history_test SOURCES history_test.cpp
+  LIBS shimmercal_storage SQLite::SQLite3 Boost::headers Threads::Threads TIMEOUT 120)
+add_dependencies(history_test shimmercald shimmercal)

@@ -1,0 +1,82 @@
+#pragma once
+// history.list, history.get and history.resolve: past calibration runs, kept whole (raw
+// samples included) by a HistorySink, read back through the HistoryService the daemon
+// implements (an SQLite file; api/ knows nothing of SQLite).
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "api/dispatcher.hpp"
+#include "core/util/error.hpp"
+
+namespace shimmercal::api {
+
+struct HistoryQuery {
+  std::optional<std::string> device;  // device id, exactly
+  std::optional<std::string> sensor;  // API sensor name ("lnAccel", ...)
+  std::optional<int64_t> before;      // only entries with a smaller id (paging)
+  int limit = 50;
+};
+
+// A stored run without its samples.
+struct HistorySummary {
+  int64_t id = 0;
+  std::string created_at;  // ISO 8601 UTC
+  std::string device_id;
+  std::string device_name;
+  std::string hardware;
+  std::string firmware;
+  std::string sensor;                 // API name
+  std::optional<int> range_code;      // the chip's code, when known
+  std::string range;                  // full scale as the API names ranges ("2", "1.3"); empty when unknown
+  std::string range_label;            // "±2 g"; empty when unknown
+  double rate_hz = 0;
+  std::string method;                 // "shimmer" or "best"
+  std::string client;
+  nlohmann::json quality;             // {figures: [{name, value, unit}], warnings: [code], error?}
+  nlohmann::json steps;               // [{step, samples}] (samples of the calibrated sensor)
+};
+
+struct HistoryPage {
+  std::vector<HistorySummary> entries;  // newest first
+  std::optional<int64_t> next_before;   // pass as `before` for the next page; empty on the last page
+};
+
+struct HistoryRecord {
+  HistorySummary summary;
+  nlohmann::json chips;     // {sensor: chip name}
+  nlohmann::json solution;  // as calibration.solve returned it
+  std::string recording_format;
+  std::size_t recording_bytes = 0;
+  std::optional<std::string> recording;  // the run recording text, when asked for
+};
+
+class HistoryService {
+ public:
+  virtual ~HistoryService() = default;
+  virtual Result<HistoryPage> list(const HistoryQuery& query) const = 0;
+  // historyNotFound when no entry has that id.
+  virtual Result<HistoryRecord> get(int64_t id, bool with_recording) const = 0;
+  // False when the history lives in memory only (no state directory).
+  virtual bool persistent() const = 0;
+};
+
+// Where the history methods do their work. Reads and re-solves take milliseconds and touch
+// the disk, so the daemon gives them a worker of their own; tests run them inline.
+using BlockingRunner = std::function<void(std::function<void()>)>;
+
+// JSON forms shared by the methods (and by `shimmercal history`).
+nlohmann::json history_summary_to_json(const HistorySummary& s);
+nlohmann::json history_record_to_json(const HistoryRecord& r);
+// Re-solves a stored run with the methods of `method` ("shimmer", "best" or "both"),
+// side by side with the stored solution. A magnetometer run gets its alignment reference
+// from the newest earlier accelerometer face run of the same device in the history.
+Result<nlohmann::json> resolve_history_entry(const HistoryService& history, int64_t id, const std::string& method);
+
+void register_history_methods(MethodTable& table, const HistoryService& history, BlockingRunner run = {});
+
+}  // namespace shimmercal::api

@@ -1,0 +1,197 @@
+// history.* over HTTP against the real shimmercald: an empty history, unknown ids, and a
+// history file seeded through the store before the daemon starts (the calibration service
+// that records runs is another part), listed, fetched and re-solved over the API; a file of a
+// newer schema stops the start-up with a clear error; the history survives a restart.
+#include <gtest/gtest.h>
+#include <sqlite3.h>
+
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <fstream>
+
+#include "core/calibration/side_by_side.hpp"
+#include "core/calibration/solver.hpp"
+#include "core/formats/recording.hpp"
+#include "core/formats/solution_json.hpp"
+#include "daemon/storage/history_store.hpp"
+#include "tests/integration/daemon_process.hpp"
+#include "tests/integration/rpc_client.hpp"
+
+namespace shimmercal::testing {
+namespace {
+
+calibration::CalibrationRun load_sample(const std::string& name) {
+  std::ifstream in(source_dir() / "tests" / "data" / ("sample-" + name + ".jsonl"));
+  auto run = formats::read_recording(in);
+  if (!run) throw std::runtime_error(run.error().message);
+  return *run;
+}
+
+json call(uint16_t port, const std::string& method, json params = json::object()) {
+  const HttpReply r = rpc_post(port, {{"jsonrpc", "2.0"}, {"id", 1}, {"method", method}, {"params", std::move(params)}});
+  EXPECT_EQ(r.status, 200u) << r.body;
+  return r.json_body();
+}
+
+std::filesystem::path state_of(const DaemonProcess& d) { return d.dir() / "state"; }
+
+// Writes entries into the daemon's (future) state directory with the store itself.
+std::vector<int64_t> seed(const DaemonProcess& d, const std::vector<std::string>& samples) {
+  std::filesystem::create_directories(state_of(d));
+  auto store = storage::HistoryStore::open(storage::history_path(state_of(d).string()));
+  if (!store) throw std::runtime_error(store.error().message);
+  std::vector<int64_t> ids;
+  for (const auto& name : samples) {
+    api::HistoryEntry e;
+    e.run = load_sample(name);
+    e.method = "shimmer";
+    e.client = "seed";
+    e.device_name = "bench";
+    auto sol = calibration::solve(e.run, calibration::Method::Shimmer);
+    if (!sol) throw std::runtime_error(sol.error().message);
+    e.solution = formats::solution_to_json(*sol);
+    auto id = (*store)->record(e);
+    if (!id) throw std::runtime_error(id.error().message);
+    ids.push_back(*id);
+  }
+  return ids;
+}
+
+TEST(HistoryOverHttp, EmptyHistoryAndUnknownIds) {
+  DaemonProcess d({});
+  ASSERT_TRUE(d.start()) << d.log();
+  json list = call(d.port(), "history.list");
+  ASSERT_TRUE(list.contains("result")) << list.dump();
+  EXPECT_TRUE(list["result"]["entries"].empty());
+  EXPECT_EQ(list["result"]["persistent"], true);
+  EXPECT_TRUE(std::filesystem::exists(state_of(d) / "history.sqlite"));
+
+  for (const char* method : {"history.get", "history.resolve"}) {
+    json missing = call(d.port(), method, {{"id", 12345}});
+    EXPECT_EQ(missing["error"]["code"], -32090) << missing.dump();
+    EXPECT_EQ(missing["error"]["data"]["code"], "historyNotFound");
+    EXPECT_NE(missing["error"]["message"].get<std::string>().find("12345"), std::string::npos);
+  }
+  json bad = call(d.port(), "history.get", {{"id", "seven"}});
+  EXPECT_EQ(bad["error"]["code"], -32602);
+  EXPECT_EQ(bad["error"]["data"]["field"], "params.id");
+}
+
+TEST(HistoryOverHttp, SeededRunsAreListedFetchedAndResolved) {
+  DaemonProcess d({});
+  const auto ids = seed(d, {"lnaccel", "gyro", "mag"});
+  ASSERT_TRUE(d.start()) << d.log();
+
+  json list = call(d.port(), "history.list", {{"limit", 2}});
+  ASSERT_TRUE(list.contains("result")) << list.dump();
+  ASSERT_EQ(list["result"]["entries"].size(), 2u);
+  EXPECT_EQ(list["result"]["entries"][0]["id"], ids[2]);
+  EXPECT_EQ(list["result"]["entries"][0]["sensor"], "mag");
+  EXPECT_EQ(list["result"]["next_before"], ids[1]);
+  json older = call(d.port(), "history.list", {{"limit", 2}, {"before", list["result"]["next_before"]}});
+  ASSERT_EQ(older["result"]["entries"].size(), 1u);
+  EXPECT_EQ(older["result"]["entries"][0]["id"], ids[0]);
+  EXPECT_EQ(call(d.port(), "history.list", {{"sensor", "gyro"}})["result"]["entries"].size(), 1u);
+  EXPECT_EQ(call(d.port(), "history.list", {{"device", "nobody"}})["result"]["entries"].size(), 0u);
+
+  const auto gyro = load_sample("gyro");
+  json get = call(d.port(), "history.get", {{"id", ids[1]}, {"samples", true}});
+  ASSERT_TRUE(get.contains("result")) << get.dump();
+  EXPECT_EQ(get["result"]["device"]["id"], gyro.device.id);
+  EXPECT_EQ(get["result"]["client"], "seed");
+  EXPECT_EQ(get["result"]["recording"], formats::write_recording(gyro));
+  EXPECT_EQ(get["result"]["solution"]["method"], "shimmer");
+
+  json resolved = call(d.port(), "history.resolve", {{"id", ids[1]}, {"method", "both"}});
+  ASSERT_TRUE(resolved.contains("result")) << resolved.dump();
+  const calibration::Method both[] = {calibration::Method::Shimmer, calibration::Method::Best};
+  const json direct = formats::side_by_side_to_json(gyro, calibration::solve_side_by_side(gyro, both));
+  EXPECT_EQ(resolved["result"]["solutions"], direct["solutions"]);
+  EXPECT_EQ(resolved["result"]["stored"], get["result"]["solution"]);
+
+  // The magnetometer run takes its alignment from the accelerometer faces recorded before it.
+  json mag = call(d.port(), "history.resolve", {{"id", ids[2]}, {"method", "shimmer"}});
+  ASSERT_TRUE(mag.contains("result")) << mag.dump();
+  EXPECT_NE(mag["result"]["solutions"][0].dump().find("history entry " + std::to_string(ids[0])), std::string::npos)
+      << mag.dump();
+
+  // A restart keeps everything.
+  d.signal(SIGTERM);
+  ASSERT_EQ(d.wait_exit(std::chrono::seconds(15)), 0) << d.log();
+  EXPECT_NE(d.log().find("history closed"), std::string::npos);
+  ASSERT_TRUE(d.start()) << d.log();
+  EXPECT_EQ(call(d.port(), "history.list")["result"]["entries"].size(), 3u);
+}
+
+TEST(HistoryOverHttp, ANewerSchemaStopsTheStartWithAClearError) {
+  DaemonProcess d({});
+  seed(d, {"gyro"});
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open((state_of(d) / "history.sqlite").c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version=9", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(db);
+  EXPECT_FALSE(d.start(std::chrono::seconds(10)));
+  EXPECT_EQ(d.wait_exit(std::chrono::seconds(5)), 1);
+  EXPECT_NE(d.log().find("schema version 9"), std::string::npos) << d.log();
+}
+
+struct CliOutput {
+  int status = -1;
+  std::string out;
+};
+
+CliOutput run_cli(const std::string& args) {
+  const std::string cmd = (std::filesystem::path(SHIMMERCAL_BINARY_DIR) / "cli" / "shimmercal").string() + " " + args +
+                          " 2>/dev/null";
+  CliOutput o;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return o;
+  std::array<char, 4096> buf;
+  std::size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) o.out.append(buf.data(), n);
+  const int st = pclose(p);
+  o.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return o;
+}
+
+// `shimmercal history` reads the same file read-only, also while a writer holds it open.
+TEST(HistoryCli, ListShowResolveWhileTheFileIsOpenForWriting) {
+  DaemonProcess d({});  // only for its temporary directory; not started
+  const auto ids = seed(d, {"lnaccel", "gyro"});
+  auto writer = storage::HistoryStore::open(storage::history_path(state_of(d).string()));
+  ASSERT_TRUE(writer.ok());
+  const std::string where = " --state-dir " + state_of(d).string();
+
+  CliOutput o = run_cli("history list --json" + where);
+  ASSERT_EQ(o.status, 0) << o.out;
+  json list = json::parse(o.out);
+  ASSERT_EQ(list["entries"].size(), 2u);
+  EXPECT_EQ(list["entries"][0]["id"], ids[1]);
+  o = run_cli("history list" + where);
+  EXPECT_EQ(o.status, 0);
+  EXPECT_NE(o.out.find("gyro"), std::string::npos);
+
+  o = run_cli("history show " + std::to_string(ids[1]) + " --recording" + where);
+  ASSERT_EQ(o.status, 0);
+  EXPECT_EQ(o.out, formats::write_recording(load_sample("gyro")));
+  o = run_cli("history show " + std::to_string(ids[0]) + where);
+  ASSERT_EQ(o.status, 0);
+  EXPECT_EQ(json::parse(o.out)["sensor"], "lnAccel");
+
+  o = run_cli("history resolve " + std::to_string(ids[1]) + where);
+  ASSERT_EQ(o.status, 0) << o.out;
+  const auto gyro = load_sample("gyro");
+  const calibration::Method both[] = {calibration::Method::Shimmer, calibration::Method::Best};
+  EXPECT_EQ(json::parse(o.out)["solutions"],
+            formats::side_by_side_to_json(gyro, calibration::solve_side_by_side(gyro, both))["solutions"]);
+
+  EXPECT_EQ(run_cli("history show 999" + where).status, 1);
+  EXPECT_EQ(run_cli("history list --state-dir " + (d.dir() / "nowhere").string()).status, 1);
+  EXPECT_EQ(run_cli("history show seven" + where).status, 2);
+  EXPECT_EQ(run_cli("history list").status, 2);
+}
+
+}  // namespace
+}  // namespace shimmercal::testing
