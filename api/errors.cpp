@@ -9,7 +9,8 @@ namespace {
 // Ranges by area, so a number alone says where to look:
 //   -32000..-32009 server and transport      -32010..-32029 devices, links, protocol
 //   -32030..-32049 calibration procedures    -32050..-32069 solvers
-//   -32070..-32089 parameters and files      -32090..-32099 history
+//   -32070..-32073 parameters and files      -32074..-32079 history
+//   -32080..-32099 devices (continued: responses, registry, links)
 constexpr std::array kCodes = {
     ErrorCodeInfo{"parseError", rpc_code::kParseError, "the message is not valid JSON"},
     ErrorCodeInfo{"invalidRequest", rpc_code::kInvalidRequest,
@@ -85,6 +86,12 @@ constexpr std::array kCodes = {
     ErrorCodeInfo{"bluetoothUnavailable", -32094, "the host has no usable Bluetooth"},
     ErrorCodeInfo{"linkClosed", -32095, "the link was closed by the other end"},
     ErrorCodeInfo{"ioError", -32096, "reading or writing the link failed"},
+
+    ErrorCodeInfo{"historyNotFound", -32074, "no history entry with that id"},
+    ErrorCodeInfo{"historyUnavailable", -32075, "the history database cannot be read or written"},
+    ErrorCodeInfo{"historyCorrupt", -32076, "a stored history entry cannot be read back"},
+    ErrorCodeInfo{"historyTooNew", -32077, "the history file was written by a newer shimmercald"},
+    ErrorCodeInfo{"invalidHistoryEntry", -32078, "a run handed to the history is incomplete"},
 };
 
 }  // namespace

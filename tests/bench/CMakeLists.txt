@@ -26,3 +26,8 @@ target_compile_definitions(daemon_load PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:s
 target_link_libraries(daemon_load PRIVATE Boost::headers nlohmann_json::nlohmann_json Threads::Threads GTest::gtest
   shimmercal_warnings)
 add_dependencies(daemon_load shimmercald shimmer-sim)
+
+if(TARGET history_bench)
+  target_link_libraries(history_bench PRIVATE shimmercal_storage)
+  target_compile_definitions(history_bench PRIVATE SHIMMERCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

@@ -48,3 +48,8 @@ shimmercal_integration_test(daemon_devices_test SOURCES daemon_devices_test.cpp
   LIBS Boost::headers nlohmann_json::nlohmann_json Threads::Threads TIMEOUT 120)
 add_dependencies(daemon_devices_test shimmercald shimmer-sim)
 target_compile_definitions(daemon_devices_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
+
+# history: history.* over HTTP with a history file seeded through the store.
+shimmercal_integration_test(history_test SOURCES history_test.cpp
+  LIBS shimmercal_storage SQLite::SQLite3 Boost::headers Threads::Threads TIMEOUT 120)
+add_dependencies(history_test shimmercald shimmercal)
