@@ -9,7 +9,8 @@ namespace {
 // Ranges by area, so a number alone says where to look:
 //   -32000..-32009 server and transport      -32010..-32029 devices, links, protocol
 //   -32030..-32049 calibration procedures    -32050..-32069 solvers
-//   -32070..-32089 parameters and files      -32090..-32099 history
+//   -32070..-32073 parameters and files      -32074..-32079 history
+//   -32080..-32099 devices (continued: responses, registry, links)
 constexpr std::array kCodes = {
     ErrorCodeInfo{"parseError", rpc_code::kParseError, "the message is not valid JSON"},
     ErrorCodeInfo{"invalidRequest", rpc_code::kInvalidRequest,
@@ -48,6 +49,10 @@ constexpr std::array kCodes = {
     ErrorCodeInfo{"unsupportedBufferSize", -32023, "the device's buffer size is not supported"},
     ErrorCodeInfo{"sensorMissing", -32024, "the model of the device lacks that sensor"},
     ErrorCodeInfo{"invalidRange", -32025, "the sensor has no such range"},
+    ErrorCodeInfo{"deviceRefused", -32026, "the device answered a command with a NACK"},
+    ErrorCodeInfo{"commandNotSupported", -32027, "the firmware does not have that command"},
+    ErrorCodeInfo{"fixedRange", -32028, "the sensor has a single range that cannot be changed"},
+    ErrorCodeInfo{"rangeUnknown", -32029, "the sensor's current range is not known yet"},
 
     ErrorCodeInfo{"stepOutOfOrder", -32030, "the step cannot run in the current state"},
     ErrorCodeInfo{"deviceMoved", -32031, "the device moved during a static step"},
@@ -84,6 +89,32 @@ constexpr std::array kCodes = {
     ErrorCodeInfo{"invalidParameters", -32070, "the calibration parameters are unusable"},
     ErrorCodeInfo{"parameterOutOfRange", -32071, "a parameter does not fit the device's format"},
     ErrorCodeInfo{"writeVerifyFailed", -32072, "the device read back different parameters"},
+    ErrorCodeInfo{"parameterSourceUnavailable", -32073, "no parameters of that source exist for the device"},
+
+    // Devices (continued): responses, the registry, and the link failures of daemon/links.
+    ErrorCodeInfo{"invalidResponse", -32080, "the device sent a response that does not fit the command"},
+    ErrorCodeInfo{"invalidArgument", -32081, "a command argument is outside what the device accepts"},
+    ErrorCodeInfo{"registryWriteFailed", -32082, "the device registry could not be saved"},
+    ErrorCodeInfo{"invalidRegistry", -32083, "the device registry file is unreadable (it was kept aside)"},
+    ErrorCodeInfo{"cancelled", -32084, "the operation was cancelled (disconnect or removal)"},
+    ErrorCodeInfo{"permissionDenied", -32085, "no permission to open the port"},
+    ErrorCodeInfo{"noSuchDevice", -32086, "the port or device path does not exist"},
+    ErrorCodeInfo{"notASerialPort", -32087, "the path is not a serial port"},
+    ErrorCodeInfo{"linkBusy", -32088, "another program has the port open"},
+    ErrorCodeInfo{"hostDown", -32089, "the Bluetooth device or host is down"},
+    ErrorCodeInfo{"hostUnreachable", -32090, "the Bluetooth device or host cannot be reached"},
+    ErrorCodeInfo{"hostNotFound", -32091, "the host name does not resolve"},
+    ErrorCodeInfo{"connectionRefused", -32092, "the device or bridge refused the connection"},
+    ErrorCodeInfo{"linkTimeout", -32093, "the link did not open in time"},
+    ErrorCodeInfo{"bluetoothUnavailable", -32094, "the host has no usable Bluetooth"},
+    ErrorCodeInfo{"linkClosed", -32095, "the link was closed by the other end"},
+    ErrorCodeInfo{"ioError", -32096, "reading or writing the link failed"},
+
+    ErrorCodeInfo{"historyNotFound", -32074, "no history entry with that id"},
+    ErrorCodeInfo{"historyUnavailable", -32075, "the history database cannot be read or written"},
+    ErrorCodeInfo{"historyCorrupt", -32076, "a stored history entry cannot be read back"},
+    ErrorCodeInfo{"historyTooNew", -32077, "the history file was written by a newer shimmercald"},
+    ErrorCodeInfo{"invalidHistoryEntry", -32078, "a run handed to the history is incomplete"},
 };
 
 }  // namespace

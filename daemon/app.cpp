@@ -7,21 +7,31 @@
 #include <boost/asio/post.hpp>
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
+#include <boost/asio/thread_pool.hpp>
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <mutex>
+#include <optional>
 #include <thread>
 
+#include "api/device_methods.hpp"
+#include "api/history_methods.hpp"
 #include "api/jsonrpc.hpp"
 #include "api/openrpc.hpp"
 #include "api/server_methods.hpp"
 #include "api/subscription_methods.hpp"
 #include "api/test_methods.hpp"
+#include "core/sim/device_profile.hpp"
+#include "daemon/device_publisher.hpp"
+#include "daemon/devices/device_manager.hpp"
 #include "daemon/logging.hpp"
 #include "daemon/server/iso_time.hpp"
 #include "daemon/server/server.hpp"
 #include "daemon/server/stream_registry.hpp"
+#include "daemon/sim/emulator_host.hpp"
+#include "daemon/storage/history_store.hpp"
 #include "daemon/systemd_notify.hpp"
 #include "daemon/test_source.hpp"
 
@@ -64,6 +74,33 @@ server::ServerOptions server_options(const Config& c) {
   return o;
 }
 
+// The profiles of --simulate: the configured ones repeating, or a mix of hardware and
+// firmware (Shimmer3 new IMU with CRC, Shimmer3 old IMU on BtStream, Shimmer2r, LogAndStream 1.x).
+Result<std::vector<sim::DeviceProfile>> simulated_profiles(const Config& c) {
+  static const std::vector<std::string> kMix = {"shimmer3-ls016-newimu", "shimmer3-bts07", "shimmer2r-bts12",
+                                                "shimmer3-ls1"};
+  const auto& names = c.simulate_profiles.empty() ? kMix : c.simulate_profiles;
+  std::vector<sim::DeviceProfile> out;
+  for (int i = 0; i < c.simulate; ++i) {
+    std::string name = names[static_cast<std::size_t>(i) % names.size()];
+    sim::ProfileOptions options;
+    constexpr std::string_view kNewImu = "-newimu";
+    if (name.size() > kNewImu.size() && name.ends_with(kNewImu)) {
+      name.resize(name.size() - kNewImu.size());
+      options.new_imu = true;
+    }
+    auto p = sim::make_profile(name, 1000 + static_cast<uint64_t>(i), options);
+    if (!p) {
+      std::string known;
+      for (const auto& n : sim::profile_names()) known += (known.empty() ? "" : ", ") + std::string(n);
+      return make_error("invalidConfig", fmt::format("simulate_profiles: {}", p.error().message),
+                        fmt::format("use {} (add -newimu to a Shimmer3 LogAndStream profile for the newer chips)", known));
+    }
+    out.push_back(std::move(*p));
+  }
+  return out;
+}
+
 // server.info's view of the process.
 class Status final : public api::ServerService {
  public:
@@ -103,11 +140,55 @@ class Status final : public api::ServerService {
   std::string iso_started_ = server::iso8601_utc(std::chrono::system_clock::now());
 };
 
-Result<void> prepare_state_dir(std::string& dir) {
-  if (dir.empty()) {
-    // systemd's StateDirectory= exports the path (possibly several, colon-separated).
-    if (const char* env = std::getenv("STATE_DIRECTORY")) dir = std::string(env).substr(0, std::string(env).find(':'));
+// The history as the method table and the calibration service see it from construction on:
+// it forwards to the store once run() has opened it, and answers historyUnavailable before
+// (and after it closed).
+class HistoryHandle final : public api::HistorySink, public api::HistoryService {
+ public:
+  void attach(std::unique_ptr<storage::HistoryStore> store) {
+    std::lock_guard lock(mutex_);
+    store_ = std::move(store);
   }
+  std::unique_ptr<storage::HistoryStore> detach() {
+    std::lock_guard lock(mutex_);
+    return std::move(store_);
+  }
+
+  Result<int64_t> record(const api::HistoryEntry& entry) override {
+    std::lock_guard lock(mutex_);
+    if (!store_) return unavailable();
+    return store_->record(entry);
+  }
+  Result<api::HistoryPage> list(const api::HistoryQuery& q) const override {
+    std::lock_guard lock(mutex_);
+    if (!store_) return unavailable();
+    return store_->list(q);
+  }
+  Result<api::HistoryRecord> get(int64_t id, bool with_recording) const override {
+    std::lock_guard lock(mutex_);
+    if (!store_) return unavailable();
+    return store_->get(id, with_recording);
+  }
+  bool persistent() const override {
+    std::lock_guard lock(mutex_);
+    return store_ && store_->persistent();
+  }
+
+ private:
+  static Error unavailable() {
+    return make_error("historyUnavailable", "the history is not open", "the daemon is starting or stopping; try again");
+  }
+  mutable std::mutex mutex_;
+  std::unique_ptr<storage::HistoryStore> store_;
+};
+
+// systemd's StateDirectory= exports the path (possibly several, colon-separated).
+void resolve_state_dir(std::string& dir) {
+  if (!dir.empty()) return;
+  if (const char* env = std::getenv("STATE_DIRECTORY")) dir = std::string(env).substr(0, std::string(env).find(':'));
+}
+
+Result<void> prepare_state_dir(const std::string& dir) {
   if (dir.empty()) return {};
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
@@ -126,9 +207,17 @@ Result<void> prepare_state_dir(std::string& dir) {
 
 struct Daemon::Impl {
   explicit Impl(Config c) : config(std::move(c)), status(config, hub), log(make_logger("daemon")) {
+    resolve_state_dir(config.state_dir);
     io = std::make_unique<net::io_context>(config.io_threads);
+    devices::ManagerOptions device_options;
+    device_options.state_dir = config.state_dir;
+    device_manager = std::make_unique<devices::DeviceManager>(io->get_executor(), std::move(device_options));
+    publisher = std::make_unique<DevicePublisher>(*device_manager, hub, streams,
+                                                  std::chrono::milliseconds(config.stream_batch_ms));
     api::register_server_methods(table, status);
-    api::register_subscription_methods(table, streams);
+    api::register_subscription_methods(table, *publisher);
+    api::register_device_methods(table, *device_manager, &app_parameters);
+    api::register_history_methods(table, history, history_runner());
     if (config.test_source) {
       test = std::make_unique<TestSource>(*io, hub, streams);
       api::register_test_methods(table, *test);
@@ -145,8 +234,44 @@ struct Daemon::Impl {
     watchdog_timer.reset();
     drain_timer.reset();
     server.reset();
+    if (publisher) publisher->stop();
+    emulator.reset();
+    publisher.reset();
+    device_manager.reset();
     test.reset();
     io.reset();
+    close_history();
+  }
+
+  api::BlockingRunner history_runner() {
+    return [this](std::function<void()> job) {
+      if (history_worker) net::post(*history_worker, std::move(job));
+      else job();
+    };
+  }
+
+  // The history's file lives in the state directory; without one it is kept in memory (and
+  // said so), so a calibration never fails for want of a place to keep its record.
+  Result<void> open_history() {
+    const std::string path = config.state_dir.empty() ? std::string(":memory:") : storage::history_path(config.state_dir);
+    std::vector<std::string> notices;
+    auto store = storage::HistoryStore::open(path, {}, &notices);
+    for (const auto& n : notices) log->warn("{}", n);
+    if (!store) return store.error();
+    if ((*store)->persistent()) log->info("history {} (schema {})", path, (*store)->schema_version());
+    else log->warn("no state directory: the calibration history is kept in memory only (set --state-dir)");
+    history.attach(std::move(*store));
+    history_worker.emplace(1);
+    return {};
+  }
+
+  // Waits for history work in progress, then closes the file (the WAL is checkpointed).
+  void close_history() {
+    if (history_worker) {
+      history_worker->join();
+      history_worker.reset();
+    }
+    if (history.detach()) log->info("history closed");
   }
 
   api::DispatchObserver observer() {
@@ -180,6 +305,8 @@ struct Daemon::Impl {
     }
     draining = true;
     log->info("{}: draining (finishing in-flight requests, closing connections)", ::strsignal(signal_number));
+    device_manager->shutdown([] {});
+    if (emulator) emulator->stop();
     systemd::stopping("draining connections");
     signals->async_wait([this](const boost::system::error_code& ec, int n) {
       if (!ec) begin_drain(n);
@@ -222,6 +349,7 @@ struct Daemon::Impl {
     }
     if (auto r = prepare_state_dir(config.state_dir); !r) return fail(r.error());
     if (!config.state_dir.empty()) log->info("state directory {}", config.state_dir);
+    if (auto r = open_history(); !r) return fail(r.error());
 
     const std::string web_root = config.web_root.empty() ? std::string(SHIMMERCAL_DEFAULT_WEB_ROOT) : config.web_root;
     server::StaticFiles files;
@@ -243,8 +371,9 @@ struct Daemon::Impl {
     metrics.gauge("shimmercal_build_info", "version of the running daemon", {{"version", SHIMMERCAL_VERSION}}).set(1);
     if (auto started = server->start(); !started) return fail(started.error());
 
-    // Emulated devices (--simulate N, from daemon/sim) start here, once the emulator host
-    // lands; they register their streams with `streams` and publish on `hub`.
+    device_manager->load();
+    publisher->start();
+    if (auto r = start_simulation(); !r) return fail(r.error());
 
     signals = std::make_unique<net::signal_set>(*io, SIGTERM, SIGINT);
     signals->async_wait([this](const boost::system::error_code& ec, int n) {
@@ -266,8 +395,47 @@ struct Daemon::Impl {
     io->run();
     for (auto& t : threads) t.join();
     server->stopped();
+    close_history();
     log->info("stopped");
     return 0;
+  }
+
+  // --simulate N: the emulator host on this io_context, each device on a pseudo-terminal
+  // behind a stable symlink (a dropped link re-creates the pty; the symlink follows), and
+  // registered through the same tty link path a lab device takes.
+  Result<void> start_simulation() {
+    if (config.simulate <= 0) return {};
+    auto profiles = simulated_profiles(config);
+    if (!profiles) return profiles.error();
+    simhost::EmulatorOptions o;
+    o.devices = std::move(*profiles);
+    o.pty = true;
+    if (!config.state_dir.empty()) {
+      o.pty_dir = (std::filesystem::path(config.state_dir) / "simulated").string();
+    } else {
+      std::string pattern = (std::filesystem::temp_directory_path() / "shimmercald-sim-XXXXXX").string();
+      if (!::mkdtemp(pattern.data()))
+        return make_error("stateDirUnavailable", "cannot create a directory for the emulated devices' ptys",
+                          "set --state-dir");
+      o.pty_dir = pattern;
+    }
+    std::error_code ec;
+    std::filesystem::create_directories(o.pty_dir, ec);
+    if (config.simulate_control_port >= 0) o.control_port = static_cast<uint16_t>(config.simulate_control_port);
+    o.fast = config.simulate_fast;
+    auto host = simhost::EmulatorHost::create(*io, std::move(o));
+    if (!host) return host.error();
+    emulator = std::move(*host);
+    emulator->start();
+    if (const auto port = emulator->control_port()) log->info("emulator control on 127.0.0.1:{}", *port);
+    for (const auto& e : emulator->endpoints()) {
+      const std::string id = fmt::format("sim-{}", e.index + 1);
+      auto r = device_manager->add_ephemeral("tty://" + (e.pty_link.empty() ? e.pty : e.pty_link),
+                                      fmt::format("emulated {} ({})", e.profile, e.firmware), id);
+      if (!r) return r.error();
+      log->info("emulated device {}: {}, {} on {}", id, e.profile, e.firmware, e.pty_link.empty() ? e.pty : e.pty_link);
+    }
+    return {};
   }
 
   int fail(const Error& e) {
@@ -281,10 +449,16 @@ struct Daemon::Impl {
   server::NotificationHub hub;
   server::StreamRegistry streams;
   Status status;
+  HistoryHandle history;
+  std::optional<net::thread_pool> history_worker;  // history.* work: disk reads and re-solves
   api::MethodTable table;
   std::unique_ptr<api::Dispatcher> dispatcher;
   std::unique_ptr<net::io_context> io;
   std::unique_ptr<TestSource> test;
+  std::unique_ptr<devices::DeviceManager> device_manager;
+  std::unique_ptr<DevicePublisher> publisher;
+  const api::AppParameterSource* app_parameters = nullptr;  // set by the calibration service
+  std::unique_ptr<simhost::EmulatorHost> emulator;
   std::unique_ptr<server::Server> server;
   std::unique_ptr<net::signal_set> signals;
   std::unique_ptr<net::steady_timer> watchdog_timer;
@@ -296,6 +470,8 @@ struct Daemon::Impl {
 Daemon::Daemon(Config config) : impl_(std::make_unique<Impl>(std::move(config))) {}
 Daemon::~Daemon() = default;
 const api::MethodTable& Daemon::methods() const { return impl_->table; }
+api::HistorySink& Daemon::history_sink() { return impl_->history; }
+api::BlockingRunner Daemon::history_runner() { return impl_->history_runner(); }
 int Daemon::run() { return impl_->run(); }
 
 }  // namespace shimmercal::daemon
