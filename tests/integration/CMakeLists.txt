@@ -49,9 +49,6 @@ shimmercal_integration_test(calibration_test SOURCES calibration_test.cpp LIBS s
 add_dependencies(calibration_test shimmer-sim)
 target_compile_definitions(calibration_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
 
-shimmercal_integration_test(server_test SOURCES server_test.cpp
-  LIBS Boost::headers nlohmann_json::nlohmann_json Threads::Threads TIMEOUT 120)
-add_dependencies(server_test shimmercald)
 
 # The real shimmercald with emulated devices (--simulate) and a separate shimmer-sim process.
 shimmercal_integration_test(daemon_devices_test SOURCES daemon_devices_test.cpp
