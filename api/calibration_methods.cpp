@@ -1,5 +1,7 @@
 #include "api/calibration_methods.hpp"
 
+#include "api/device_methods.hpp"
+
 #include <fmt/format.h>
 
 #include <memory>
@@ -185,10 +187,6 @@ struct WriteChain {
 
 }  // namespace
 
-Caller caller_of(const std::shared_ptr<ClientSession>& client) {
-  if (!client) return Caller::internal();
-  return Caller{client->client_id(), client->peer(), std::weak_ptr<const void>(client)};
-}
 
 void register_calibration_methods(MethodTable& table, CalibrationService& calibration) {
   const auto device_and_sensor = [] {
@@ -328,35 +326,6 @@ void register_parameter_methods(MethodTable& table, DeviceService& devices, Cali
         optional_field("range_code", Schema::integer().minimum(0).maximum(255).describe("or the chip's range code")),
     };
   };
-  auto get_fields = std::vector<Field>{
-      required_field("device", device_schema()),
-      optional_field("sensor", sensor_schema()),
-      optional_field("source", Schema::string().one_of({"app", "device", "defaults"}), "app"),
-  };
-  for (auto& f : range_fields()) get_fields.push_back(std::move(f));
-  table.add(MethodSpec{
-      .name = "params.get",
-      .summary = "Parameters of every sensor (or one) at the current (or given) range: app, device or defaults.",
-      .description =
-          "source app: what the application holds (a solved run, manual entry, or else the device's values), "
-          "with differs_from_device when it is not what the device stores (the manual's blue display), compared at "
-          "the device's resolution (whole counts; alignment and gyroscope sensitivity in hundredths), so values "
-          "written with params.writeToDevice read as the same. "
-          "source device: the calibration memory as last read. source defaults: the datasheet values.",
-      .params = Schema::object(std::move(get_fields)),
-      .result = document(),
-      .errors = {"deviceNotFound", "notConnected", "sensorNotAvailable", "invalidRange"},
-      .requires_auth = true,
-      .needs_notifications = false,
-      .handler =
-          [&devices, &calibration](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
-            const std::string device = p["device"].get<std::string>();
-            auto snap = devices.get(device);
-            if (!snap) return respond.error(snap.error());
-            reply(respond, parameters_document(*snap, calibration.app_parameters(device),
-                                               p["source"].get<std::string>(), p));
-          },
-  });
   auto set_fields = std::vector<Field>{
       required_field("device", device_schema()),
       required_field("sensor", sensor_schema()),
@@ -400,58 +369,68 @@ void register_parameter_methods(MethodTable& table, DeviceService& devices, Cali
             reply(respond, parameters_document(*snap, calibration.app_parameters(device), "app", q));
           },
   });
-  table.add(MethodSpec{
-      .name = "params.writeToDevice",
-      .summary = "Writes the application's parameters (all sensors, or those named) to the device, with read-back.",
-      .description =
-          "Writes every app parameter set at the sensor's current range (every range on firmware with a "
-          "calibration dump). Sensors without app parameters are skipped and listed. Stops at the first failure "
-          "(writeVerifyFailed when the read-back differs); what was written before stays written.",
-      .params = Schema::object({
-          required_field("device", device_schema()),
-          optional_field("sensors", Schema::array(sensor_schema()).max_items(4)),
-      }),
-      .result = document(),
-      .errors = {"deviceNotFound", "deviceBusy", "notConnected", "writeVerifyFailed", "parameterOutOfRange",
-                 "deviceTimeout"},
-      .requires_auth = true,
-      .needs_notifications = false,
-      .handler =
-          [&devices, &calibration](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
-            const std::string device = p["device"].get<std::string>();
-            auto snap = devices.get(device);
-            if (!snap) return respond.error(snap.error());
-            std::vector<SensorKind> wanted;
-            if (p.contains("sensors")) {
-              for (const auto& s : p["sensors"]) wanted.push_back(*sensors::parse_sensor_kind(s.get<std::string>()));
-            } else {
-              wanted = {SensorKind::LnAccel, SensorKind::WrAccel, SensorKind::Gyro, SensorKind::Mag};
-            }
-            auto plan = std::make_shared<WriteChain>(devices, device, caller_of(client), respond);
-            const auto app = calibration.app_parameters(device);
-            for (const SensorKind sensor : wanted) {
-              const auto current = snap->ranges[std::size_t(sensor)];
-              bool any = false;
-              for (const auto& a : app) {
-                if (a.sensor != sensor) continue;
-                if (!snap->calibration_per_range && current && a.range_code != *current) {
-                  plan->skipped.push_back({{"sensor", sensors::sensor_api_name(sensor)},
-                                           {"range", range_json(chip_of(*snap, sensor), a.range_code)},
-                                           {"reason", "this firmware stores the current range only; select the "
-                                                      "range (device.configure) and write again"}});
-                  continue;
-                }
-                plan->writes.push_back(a);
-                any = true;
-              }
-              if (!any && chip_of(*snap, sensor)) {
-                plan->skipped.push_back({{"sensor", sensors::sensor_api_name(sensor)},
-                                         {"reason", "no application parameters (calibrate or params.set first)"}});
-              }
-            }
-            WriteChain::step(plan, 0);
-          },
-  });
+}
+
+namespace {
+
+class CalibrationParameterSource final : public AppParameterSource {
+ public:
+  CalibrationParameterSource(DeviceService& devices, CalibrationService& calibration)
+      : devices_(devices), calibration_(calibration) {}
+
+  Result<json> parameters_document(const DeviceSnapshot& snapshot, const std::string& source,
+                                   const json& query) const override {
+    return api::parameters_document(snapshot, calibration_.app_parameters(snapshot.record.id), source, query);
+  }
+
+  // Every app parameter set at the sensor's current range (every range on firmware with a
+  // calibration dump), one write after the other, stopping at the first failure.
+  void write_app_parameters(const std::string& device, const json& p, Caller caller,
+                            Responder respond) const override {
+    auto snap = devices_.get(device);
+    if (!snap) return respond.error(snap.error());
+    std::vector<SensorKind> wanted;
+    if (p.contains("sensors")) {
+      for (const auto& s : p["sensors"]) wanted.push_back(*sensors::parse_sensor_kind(s.get<std::string>()));
+    } else if (p.contains("sensor")) {
+      wanted.push_back(*sensors::parse_sensor_kind(p["sensor"].get<std::string>()));
+    } else {
+      wanted = {SensorKind::LnAccel, SensorKind::WrAccel, SensorKind::Gyro, SensorKind::Mag};
+    }
+    auto plan = std::make_shared<WriteChain>(devices_, device, std::move(caller), std::move(respond));
+    const auto app = calibration_.app_parameters(device);
+    for (const SensorKind sensor : wanted) {
+      const auto current = snap->ranges[std::size_t(sensor)];
+      bool any = false;
+      for (const auto& a : app) {
+        if (a.sensor != sensor) continue;
+        if (!snap->calibration_per_range && current && a.range_code != *current) {
+          plan->skipped.push_back({{"sensor", sensors::sensor_api_name(sensor)},
+                                   {"range", range_json(chip_of(*snap, sensor), a.range_code)},
+                                   {"reason", "this firmware stores the current range only; select the "
+                                              "range (device.configure) and write again"}});
+          continue;
+        }
+        plan->writes.push_back(a);
+        any = true;
+      }
+      if (!any && chip_of(*snap, sensor)) {
+        plan->skipped.push_back({{"sensor", sensors::sensor_api_name(sensor)},
+                                 {"reason", "no application parameters (calibrate or params.set first)"}});
+      }
+    }
+    WriteChain::step(plan, 0);
+  }
+
+ private:
+  DeviceService& devices_;
+  CalibrationService& calibration_;
+};
+
+}  // namespace
+
+std::unique_ptr<AppParameterSource> make_app_parameter_source(DeviceService& devices, CalibrationService& calibration) {
+  return std::make_unique<CalibrationParameterSource>(devices, calibration);
 }
 
 }  // namespace shimmercal::api

@@ -1,19 +1,22 @@
 #pragma once
-// calibration.start / beginStep / endStep / status / solve / abort, and the parameter
-// methods that involve the application's parameters: params.get (source app, device or
-// defaults, with the "differs from device" flag), params.set (manual entry) and
-// params.writeToDevice. Progress of the runs goes out as `event` notifications (the
-// events.subscribe topics), published by the service.
+// calibration.start / beginStep / endStep / status / solve / abort, params.set (manual entry
+// into the application's parameters), and the application side of params.get and
+// params.writeToDevice (registered with the device methods, api/device_methods.hpp, which
+// call the AppParameterSource made here). Progress of the runs goes out as `event`
+// notifications (the events.subscribe topics), published by the service.
+#include <memory>
+
 #include "api/calibration_service.hpp"
+#include "api/device_methods.hpp"
 #include "api/device_service.hpp"
 #include "api/dispatcher.hpp"
 
 namespace shimmercal::api {
 
 void register_calibration_methods(MethodTable& table, CalibrationService& calibration);
+// params.set.
 void register_parameter_methods(MethodTable& table, DeviceService& devices, CalibrationService& calibration);
-
-// The device service's view of an API client: its id, peer and liveness (the session).
-Caller caller_of(const std::shared_ptr<ClientSession>& client);
+// The "app" source of params.get and the app-parameter form of params.writeToDevice.
+std::unique_ptr<AppParameterSource> make_app_parameter_source(DeviceService& devices, CalibrationService& calibration);
 
 }  // namespace shimmercal::api

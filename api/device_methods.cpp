@@ -519,34 +519,45 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
           },
   });
 
-  const auto stored_result = Schema::object({
-                                                required_field("sensor", Schema::string()),
-                                                required_field("range", Schema::object({}).allow_other_fields()),
-                                                required_field("parameters", parameters_schema()),
-                                                required_field("source", Schema::string().describe(
-                                                                             "device: stored or datasheetDefault; defaults; app")),
-                                            })
-                                 .allow_other_fields();
   table.add(MethodSpec{
       .name = "params.get",
-      .summary = "Calibration parameters of one sensor at one range (the current range when absent).",
-      .description = "source device: what the device holds (or the datasheet defaults it falls back to, with "
-                     "source datasheetDefault); defaults: the chip's datasheet values; app: what the calibration "
-                     "service holds for the device. Units as in the manual: offset counts, sensitivity counts per "
-                     "m/s^2, deg/s or Ga, alignment 3x3.",
+      .summary = "Calibration parameters (one sensor or all) at a range (the current range when absent): app, device or defaults.",
+      .description = "With a sensor and source device or defaults: that sensor's parameters (source device: what "
+                     "the device holds, or the datasheet defaults it falls back to, with source datasheetDefault; "
+                     "defaults: the chip's datasheet values). Without a sensor, or with source app: "
+                     "{device, source, sensors: [...]}, one entry per sensor (or the one asked) with chip, range, "
+                     "parameters and origin; for app (what the application holds: a solved run, manual entry, "
+                     "else the device's values) also differs_from_device, compared at the device's resolution "
+                     "(whole counts; alignment and gyroscope sensitivity in hundredths), so values written with "
+                     "params.writeToDevice read as the same: the manual's blue display. Units as in the manual: "
+                     "offset counts, sensitivity counts per m/s^2, deg/s or Ga, alignment 3x3.",
       .params = Schema::object({
           required_field("device", device_id()),
-          required_field("sensor", sensor_name()),
+          optional_field("sensor", sensor_name()),
           optional_field("range", range_scale()),
           optional_field("range_code", range_code()),
           optional_field("source", Schema::string().one_of({"device", "defaults", "app"}), "device"),
       }),
-      .result = stored_result,
+      .result = Schema::object({}).allow_other_fields().describe(
+          "with a sensor (device, defaults): sensor, range, parameters, source; otherwise device, source, sensors"),
       .errors = {"deviceNotFound", "notConnected", "sensorNotAvailable", "invalidRange", "parameterSourceUnavailable"},
       .handler =
           [svc, app](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
             auto s = svc->get(p["device"].get<std::string>());
             if (!s) return respond.error(s.error());
+            const AppParameterSource* a = app ? *app : nullptr;
+            if (!p.contains("sensor") || p["source"] == "app") {
+              if (!a) {
+                if (!p.contains("sensor"))
+                  return reply_error(respond, field_error("params.sensor", "name a sensor", "lnAccel, wrAccel, gyro or mag"));
+                return respond.error(make_error("parameterSourceUnavailable",
+                                                "no calibration service runs in this daemon, so there are no app parameters",
+                                                "use source \"device\" or \"defaults\""));
+              }
+              auto doc = a->parameters_document(*s, p["source"].get<std::string>(), p);
+              if (!doc) return respond.error(doc.error());
+              return respond.result(std::move(*doc));
+            }
             auto sensor = sensor_param(p);
             if (!sensor) return reply_error(respond, sensor.error());
             auto range = range_param(p, "params");
@@ -561,17 +572,6 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
               if (!d) return respond.error(make_error("sensorNotAvailable", "no datasheet defaults for this sensor"));
               out["parameters"] = parameters_json(*d);
               out["source"] = "defaults";
-            } else if (source == "app") {
-              const AppParameterSource* a = app ? *app : nullptr;
-              if (!a) {
-                return respond.error(make_error("parameterSourceUnavailable",
-                                                "no calibration service runs in this daemon, so there are no app parameters",
-                                                "use source \"device\" or \"defaults\""));
-              }
-              auto r = a->app_parameters(s->record.id, *sensor, *code);
-              if (!r) return respond.error(r.error());
-              out["parameters"] = parameters_json(*r);
-              out["source"] = "app";
             } else {
               const auto it = std::find_if(s->calibration.begin(), s->calibration.end(), [&](const auto& c) {
                 return c.sensor == *sensor && c.range_code == *code;
@@ -605,22 +605,39 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
   });
   table.add(MethodSpec{
       .name = "params.writeToDevice",
-      .summary = "Writes one sensor's parameters, reads them back and compares (writeVerifyFailed on a mismatch).",
-      .description = "At the current range, or at another range on firmware with the calibration dump. Values are "
-                     "rounded to the device's format; out-of-format values are refused (parameterOutOfRange).",
+      .summary = "Writes parameters to the device, reads them back and compares (writeVerifyFailed on a mismatch).",
+      .description = "With sensor and parameters: those, at the current range or another range on firmware with the "
+                     "calibration dump; result {stored, method}. Without parameters: the application's parameters "
+                     "of the sensors named (all by default), each at the sensor's current range (every range on "
+                     "firmware with a calibration dump), one after the other, stopping at the first failure; "
+                     "sensors without app parameters are skipped and listed; result {device, written, skipped}. "
+                     "Values are rounded to the device's format; out-of-format values are refused "
+                     "(parameterOutOfRange).",
       .params = Schema::object({
           required_field("device", device_id()),
-          required_field("sensor", sensor_name()),
+          optional_field("sensor", sensor_name()),
+          optional_field("sensors", Schema::array(sensor_name()).max_items(4)),
           optional_field("range", range_scale()),
           optional_field("range_code", range_code()),
-          required_field("parameters", parameters_schema()),
+          optional_field("parameters", parameters_schema()),
       }),
-      .result = Schema::object({required_field("stored", stored_result),
-                                required_field("method", Schema::string().one_of({"calibrationBlock", "calibrationDump"}))}),
+      .result = Schema::object({}).allow_other_fields().describe(
+          "{stored, method} for explicit parameters; {device, written, skipped} for the app's"),
       .errors = with(io_errors, {"writeVerifyFailed", "parameterOutOfRange", "invalidParameters", "sensorNotAvailable",
                                  "invalidRange", "nonFinite"}),
       .handler =
-          [svc](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
+          [svc, app](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
+            if (!p.contains("parameters")) {
+              const AppParameterSource* a = app ? *app : nullptr;
+              if (!a) {
+                return reply_error(respond, field_error("params.parameters", "give the parameters to write",
+                                                        "offset, sensitivity and alignment"));
+              }
+              return a->write_app_parameters(p["device"].get<std::string>(), p, caller_of(client), respond);
+            }
+            if (!p.contains("sensor"))
+              return reply_error(respond, field_error("params.sensor", "name the sensor these parameters are for",
+                                                      "lnAccel, wrAccel, gyro or mag"));
             if (auto shape = check_parameter_shape(p["parameters"], "params.parameters"); !shape)
               return reply_error(respond, shape.error());
             auto sensor = sensor_param(p);

@@ -13,14 +13,21 @@
 
 namespace shimmercal::api {
 
-// The "app" source of params.get: parameters the calibration service holds for a device
-// (solved or loaded, not necessarily written to it). The calibration service implements it;
-// without one, params.get {source: "app"} answers parameterSourceUnavailable.
+// The application side of params.* (the manual's "in application" column): what the
+// calibration service holds for a device (solved or entered, not necessarily written to it).
+// The calibration service provides it; without one, params.get {source: "app"} answers
+// parameterSourceUnavailable and params.writeToDevice needs explicit parameters.
 class AppParameterSource {
  public:
   virtual ~AppParameterSource() = default;
-  virtual Result<calibration::CalibrationParameters> app_parameters(const std::string& device, SensorKind sensor,
-                                                                    uint8_t range_code) const = 0;
+  // params.get in its every-sensor form (no `sensor`, or source "app"): per sensor the
+  // parameters of the source, and for "app" whether they differ from the device's.
+  virtual Result<nlohmann::json> parameters_document(const DeviceSnapshot& snapshot, const std::string& source,
+                                                     const nlohmann::json& query) const = 0;
+  // params.writeToDevice without `parameters`: writes the app parameters of the sensors
+  // named in `query` (all by default), each with read-back, and replies.
+  virtual void write_app_parameters(const std::string& device, const nlohmann::json& query, Caller caller,
+                                    Responder respond) const = 0;
 };
 
 // `app` may be null, and may be set later through the pointer it points to (it is read at

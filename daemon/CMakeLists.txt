@@ -13,7 +13,7 @@ include(GNUInstallDirs)
 # notification, the test source, start-up and shutdown), kept apart from main.cpp so that
 # tests can link it.
 add_library(shimmercald_lib STATIC app.cpp config.cpp device_publisher.cpp logging.cpp systemd_notify.cpp test_source.cpp)
-target_link_libraries(shimmercald_lib PUBLIC shimmercal_server shimmercal_devices shimmercal_simhost shimmercal_storage
+target_link_libraries(shimmercald_lib PUBLIC shimmercal_server shimmercal_devices shimmercal_calibration shimmercal_simhost shimmercal_storage
   PkgConfig::LIBSYSTEMD PRIVATE shimmercal_warnings)
 target_compile_definitions(shimmercald_lib PRIVATE
   SHIMMERCAL_VERSION="${PROJECT_VERSION}"

@@ -16,6 +16,7 @@
 #include <optional>
 #include <thread>
 
+#include "api/calibration_methods.hpp"
 #include "api/device_methods.hpp"
 #include "api/history_methods.hpp"
 #include "api/jsonrpc.hpp"
@@ -24,6 +25,7 @@
 #include "api/subscription_methods.hpp"
 #include "api/test_methods.hpp"
 #include "core/sim/device_profile.hpp"
+#include "daemon/calibration/calibration_manager.hpp"
 #include "daemon/device_publisher.hpp"
 #include "daemon/devices/device_manager.hpp"
 #include "daemon/logging.hpp"
@@ -216,7 +218,17 @@ struct Daemon::Impl {
                                                   std::chrono::milliseconds(config.stream_batch_ms));
     api::register_server_methods(table, status);
     api::register_subscription_methods(table, *publisher);
+    calibrations::CalibrationOptions calibration_options;
+    calibration_options.state_dir = config.state_dir;
+    calibration = std::make_unique<calibrations::CalibrationManager>(
+        io->get_executor(), *device_manager, std::move(calibration_options),
+        [this](std::string_view device, nlohmann::json event) { hub.publish_event(device, std::move(event)); },
+        &history);
+    app_parameter_source = api::make_app_parameter_source(*device_manager, *calibration);
+    app_parameters = app_parameter_source.get();
     api::register_device_methods(table, *device_manager, &app_parameters);
+    api::register_calibration_methods(table, *calibration);
+    api::register_parameter_methods(table, *device_manager, *calibration);
     api::register_history_methods(table, history, history_runner());
     if (config.test_source) {
       test = std::make_unique<TestSource>(*io, hub, streams);
@@ -235,8 +247,10 @@ struct Daemon::Impl {
     drain_timer.reset();
     server.reset();
     if (publisher) publisher->stop();
+    if (calibration) calibration->shutdown();
     emulator.reset();
     publisher.reset();
+    calibration.reset();
     device_manager.reset();
     test.reset();
     io.reset();
@@ -305,6 +319,7 @@ struct Daemon::Impl {
     }
     draining = true;
     log->info("{}: draining (finishing in-flight requests, closing connections)", ::strsignal(signal_number));
+    calibration->shutdown();  // steps waiting fail with shuttingDown; recordings are kept
     device_manager->shutdown([] {});
     if (emulator) emulator->stop();
     systemd::stopping("draining connections");
@@ -372,6 +387,7 @@ struct Daemon::Impl {
     if (auto started = server->start(); !started) return fail(started.error());
 
     device_manager->load();
+    if (auto problem = calibration->load(); !problem.empty()) log->warn("{}", problem);
     publisher->start();
     if (auto r = start_simulation(); !r) return fail(r.error());
 
@@ -457,7 +473,9 @@ struct Daemon::Impl {
   std::unique_ptr<TestSource> test;
   std::unique_ptr<devices::DeviceManager> device_manager;
   std::unique_ptr<DevicePublisher> publisher;
-  const api::AppParameterSource* app_parameters = nullptr;  // set by the calibration service
+  std::unique_ptr<calibrations::CalibrationManager> calibration;
+  std::unique_ptr<api::AppParameterSource> app_parameter_source;
+  const api::AppParameterSource* app_parameters = nullptr;  // the calibration service's
   std::unique_ptr<simhost::EmulatorHost> emulator;
   std::unique_ptr<server::Server> server;
   std::unique_ptr<net::signal_set> signals;

@@ -94,9 +94,12 @@ struct ControlClient {
 }  // namespace
 
 struct EmulatorHost::Impl {
-  Impl(asio::io_context& context, EmulatorOptions o) : io(context), opt(std::move(o)), timer(context) {}
+  Impl(asio::io_context& context, EmulatorOptions o)
+      : io(asio::make_strand(context)), opt(std::move(o)), timer(io) {}
 
-  asio::io_context& io;
+  // Every handler of the host runs on this strand: the daemon runs its io_context on several
+  // threads, and the emulated devices (and their output queues) are not thread-safe.
+  asio::strand<asio::io_context::executor_type> io;
   EmulatorOptions opt;
   std::vector<std::unique_ptr<Slot>> slots;
   asio::steady_timer timer;
@@ -573,7 +576,9 @@ std::vector<DeviceEndpoint> EmulatorHost::endpoints() const {
 
 std::optional<uint16_t> EmulatorHost::control_port() const { return impl_->control_port; }
 
-void EmulatorHost::start() {
+void EmulatorHost::start() { asio::dispatch(impl_->io, [this] { start_on_strand(); }); }
+
+void EmulatorHost::start_on_strand() {
   Impl& m = *impl_;
   const auto now = Clock::now();
   for (auto& s : m.slots) s->last_tick = now;
@@ -594,10 +599,11 @@ void EmulatorHost::start() {
   }
 }
 
-void EmulatorHost::stop() { impl_->stop_all(); }
+// Both may be called from any thread: they run on the host's strand.
+void EmulatorHost::stop() { asio::dispatch(impl_->io, [impl = impl_.get()] { impl->stop_all(); }); }
 void EmulatorHost::on_quit(std::function<void()> handler) { impl_->quit_handler = std::move(handler); }
 void EmulatorHost::execute(const std::string& line, std::function<void(std::string)> reply) {
-  impl_->execute(line, reply);
+  asio::dispatch(impl_->io, [impl = impl_.get(), line, reply = std::move(reply)] { impl->execute(line, reply); });
 }
 
 Result<void> run_standalone(EmulatorOptions options, const std::function<void(const EmulatorHost&)>& on_ready) {

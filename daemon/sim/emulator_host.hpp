@@ -66,6 +66,7 @@ class EmulatorHost {
  private:
   struct Impl;
   explicit EmulatorHost(std::unique_ptr<Impl> impl);
+  void start_on_strand();
   std::unique_ptr<Impl> impl_;
 };
 

@@ -60,3 +60,8 @@ target_compile_definitions(daemon_devices_test PRIVATE SHIMMER_SIM_PATH="$<TARGE
 shimmercal_integration_test(history_test SOURCES history_test.cpp
   LIBS shimmercal_storage SQLite::SQLite3 Boost::headers Threads::Threads TIMEOUT 120)
 add_dependencies(history_test shimmercald shimmercal)
+
+# Guided calibration through the real shimmercald over HTTP (--simulate, emulator control port).
+shimmercal_integration_test(calibration_http_test SOURCES calibration_http_test.cpp
+  LIBS shimmercal_core Boost::headers nlohmann_json::nlohmann_json Threads::Threads TIMEOUT 240)
+add_dependencies(calibration_http_test shimmercald)

@@ -116,6 +116,9 @@ struct Harness {
         },
         &history);
     api::register_calibration_methods(table, *calibration);
+    app_source = api::make_app_parameter_source(*manager, *calibration);
+    app_pointer = app_source.get();
+    api::register_device_methods(table, *manager, &app_pointer);
     api::register_parameter_methods(table, *manager, *calibration);
     dispatcher = std::make_unique<api::Dispatcher>(table, api::Limits{});
     for (int i = 0; i < 2; ++i) threads.emplace_back([this] { io.run(); });
@@ -290,6 +293,8 @@ struct Harness {
   boost::asio::executor_work_guard<boost::asio::io_context::executor_type> work{io.get_executor()};
   Sim sim;
   std::filesystem::path state_dir;
+  std::unique_ptr<api::AppParameterSource> app_source;
+  const api::AppParameterSource* app_pointer = nullptr;
   RecordingHistory history;
   std::unique_ptr<shimmercal::devices::DeviceManager> manager;
   std::unique_ptr<shimmercal::calibrations::CalibrationManager> calibration;

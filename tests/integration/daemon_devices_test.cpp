@@ -477,8 +477,14 @@ TEST_F(Devices, BadRequestsGetNamedErrorsAndTheDaemonKeepsServing) {
   EXPECT_EQ(error_of(call("device.stopStreaming", {{"device", "sim-5"}}))["data"]["code"], "notStreaming");
   const json sub = error_of(call("stream.subscribe", {{"device", "sim-5"}, {"kind", "raw"}}));
   EXPECT_EQ(sub["data"]["code"], "notStreaming") << sub.dump();
-  EXPECT_EQ(error_of(call("params.get", {{"device", "sim-5"}, {"sensor", "gyro"}, {"source", "app"}}))["data"]["code"],
-            "parameterSourceUnavailable");
+  // Nothing calibrated yet: the application's column shows what the device holds, the same.
+  const json app = ok("params.get", {{"device", "sim-5"}, {"sensor", "gyro"}, {"source", "app"}});
+  ASSERT_EQ(app["sensors"].size(), 1u) << app.dump();
+  EXPECT_EQ(app["sensors"][0]["origin"], "device") << app.dump();
+  EXPECT_FALSE(app["sensors"][0]["differs_from_device"].get<bool>()) << app.dump();
+  // Without a sensor, writeToDevice writes the application's parameters: none yet, all skipped.
+  const json none = ok("params.writeToDevice", {{"device", "sim-5"}});
+  EXPECT_TRUE(none["written"].empty()) << none.dump();
   // Wrong lease: another client may read but not change; after release it may.
   WsClient other;
   ASSERT_FALSE(other.connect(daemon_->port()).ec);
