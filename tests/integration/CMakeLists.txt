@@ -34,14 +34,21 @@ add_dependencies(cli_tests shimmercal)
 shimmercal_integration_test(shimmer_sim_test SOURCES shimmer_sim_test.cpp LIBS nlohmann_json::nlohmann_json TIMEOUT 120)
 add_dependencies(shimmer_sim_test shimmer-sim)
 target_compile_definitions(shimmer_sim_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
+shimmercal_integration_test(server_test SOURCES server_test.cpp
+  LIBS Boost::headers nlohmann_json::nlohmann_json Threads::Threads TIMEOUT 120)
+add_dependencies(server_test shimmercald)
 
 # devices: the device manager and its connections against the real shimmer-sim (pty and TCP).
 shimmercal_integration_test(devices_test SOURCES devices_test.cpp LIBS shimmercal_devices TIMEOUT 240)
 add_dependencies(devices_test shimmer-sim)
 target_compile_definitions(devices_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
-shimmercal_integration_test(server_test SOURCES server_test.cpp
-  LIBS Boost::headers nlohmann_json::nlohmann_json Threads::Threads TIMEOUT 120)
-add_dependencies(server_test shimmercald)
+
+# calibration: the calibration service and its methods, in process, on the device manager and
+# the real shimmer-sim (--fast pacing), driven through the JSON-RPC dispatcher.
+shimmercal_integration_test(calibration_test SOURCES calibration_test.cpp LIBS shimmercal_calibration TIMEOUT 300)
+add_dependencies(calibration_test shimmer-sim)
+target_compile_definitions(calibration_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
+
 
 # The real shimmercald with emulated devices (--simulate) and a separate shimmer-sim process.
 shimmercal_integration_test(daemon_devices_test SOURCES daemon_devices_test.cpp
@@ -53,3 +60,8 @@ target_compile_definitions(daemon_devices_test PRIVATE SHIMMER_SIM_PATH="$<TARGE
 shimmercal_integration_test(history_test SOURCES history_test.cpp
   LIBS shimmercal_storage SQLite::SQLite3 Boost::headers Threads::Threads TIMEOUT 120)
 add_dependencies(history_test shimmercald shimmercal)
+
+# Guided calibration through the real shimmercald over HTTP (--simulate, emulator control port).
+shimmercal_integration_test(calibration_http_test SOURCES calibration_http_test.cpp
+  LIBS shimmercal_core Boost::headers nlohmann_json::nlohmann_json Threads::Threads TIMEOUT 240)
+add_dependencies(calibration_http_test shimmercald)
