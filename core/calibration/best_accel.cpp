@@ -2,6 +2,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+#include <Eigen/SVD>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -9,6 +10,7 @@
 
 #include "core/calibration/best_common.hpp"
 #include "core/calibration/ellipsoid.hpp"
+#include "core/calibration/shimmer.hpp"
 
 namespace shimmercal::calibration {
 namespace {
@@ -45,6 +47,121 @@ void add_poses(const CalibrationRun& r, SensorKind sensor, const std::optional<N
     if (st.n < 2) continue;
     poses.push_back({st.mean, st.variance, st.n, faces_count ? sp.face : std::nullopt, sp.label});
   }
+}
+
+// Normalised symmetric cross terms xy, xz, yz of the left polar factor P of A (A = P U): the
+// non-orthogonality of the calibrated axes, independent of their rotation.
+Vec3 cross_terms(const Mat3& a) {
+  Eigen::JacobiSVD<Mat3> svd(a, Eigen::ComputeFullU);
+  const Mat3 w = svd.matrixU();
+  const Mat3 p = w * svd.singularValues().asDiagonal() * w.transpose();
+  return Vec3(p(0, 1) / std::sqrt(p(0, 0) * p(1, 1)), p(0, 2) / std::sqrt(p(0, 0) * p(2, 2)),
+              p(1, 2) / std::sqrt(p(1, 1) * p(2, 2)));
+}
+
+struct FaceFit {
+  CalibrationParameters params;
+  ParameterCovariance cov;
+  double placement_rad = 0;  // per-axis SD of the faces' tilt, from the Ferraris residuals
+  double s2 = 0;             // misfit against noise and placement (1 = as expected)
+};
+
+// The fit with the six faces known (calibration.md §9): x = (A = M⁻¹ row-major, b); for every
+// pose the radial residual |A(ū − b)| − g (noise), for every face also the two components of
+// A(ū − b) across its axis (noise and placement tilt), and a prior of the typical size on the
+// three cross terms. With the faces placed exactly this is the least-squares form of the
+// Ferraris solution (18 equations); the worse the placement, the more offsets and gains rest on
+// |g| alone and the cross terms on the other poses and the prior. `faces` in kAllFaces order,
+// `radial_var` per pose in (m/s²)².
+Result<FaceFit> fit_with_faces(const std::vector<Pose>& poses, const std::vector<double>& radial_var,
+                               const std::array<const Pose*, 6>& faces, double g) {
+  std::array<Vec3, 6> means;
+  for (std::size_t i = 0; i < 6; ++i) means[i] = faces[i]->mean;
+  const auto ferraris = ferraris_from_face_means(means, g);
+  if (!ferraris) return ferraris.error();
+  // Ferraris' residuals are the same for both faces of a pair, v_k = M⁻¹(mid_k − b) with mid_k
+  // the pair's midpoint, and hold half the pair's tilt difference and the means' noise:
+  // E Σ|v_k|² = 2 g² σ² + Σ_k (2/3) tr(M⁻¹ Cov(mid_k) M⁻ᵀ). The noise is counted once, in the
+  // residuals' own weights, not again as placement.
+  const Mat3 a0 = ferraris->gain_matrix().inverse();
+  double residual_ss = 0, noise_ss = 0;
+  for (std::size_t k = 0; k < 3; ++k) {
+    residual_ss += (a0 * ((means[2 * k] + means[2 * k + 1]) / 2.0 - ferraris->offset)).squaredNorm();
+    Mat3 cov_mid = Mat3::Zero();
+    for (const Pose* f : {faces[2 * k], faces[2 * k + 1]})
+      cov_mid += Mat3(f->variance.cwiseMax(Vec3::Constant(1.0 / 12.0)).asDiagonal()) / (4.0 * double(f->n));
+    noise_ss += 2.0 / 3.0 * (a0 * cov_mid * a0.transpose()).trace();
+  }
+  FaceFit out;
+  out.placement_rad = std::sqrt(std::max(0.0, residual_ss - noise_ss) / (2.0 * g * g));
+  const double tilt_var = out.placement_rad * out.placement_rad * g * g;
+
+  auto unpack_x = [](const Eigen::VectorXd& x, Mat3& a, Vec3& b) {
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) a(i, j) = x[3 * i + j];
+    b = x.segment<3>(9);
+  };
+  Eigen::VectorXd x0(12), step(12);
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) x0[3 * i + j] = a0(i, j);
+  x0.segment<3>(9) = ferraris->offset;
+  const double a_scale = a0.cwiseAbs().maxCoeff();
+  for (int i = 0; i < 9; ++i) step[i] = 1e-7 * a_scale;
+  for (int i = 9; i < 12; ++i) step[i] = 1e-4;  // counts
+  auto normal_equations = [&](const Eigen::VectorXd& x, NormalEquations& ne) {
+    Mat3 a;
+    Vec3 b;
+    unpack_x(x, a, b);
+    // Residual k · A(ū − b) / sd for a unit vector k (radial: k = c/|c|, minus g/sd): its
+    // gradient is (k ⊗ (ū − b), −Aᵀk) / sd.
+    Eigen::Matrix<double, 1, 12> row;
+    auto add = [&](const Vec3& k, const Vec3& d, double value, double sd) {
+      for (int i = 0; i < 3; ++i) row.segment<3>(3 * i) = (k[i] * d / sd).transpose();
+      row.segment<3>(9) = -(a.transpose() * k / sd).transpose();
+      ne.add(row, value / sd);
+    };
+    for (std::size_t i = 0; i < poses.size(); ++i) {
+      const Vec3 d = poses[i].mean - b;
+      const Vec3 c = a * d;
+      const double n = c.norm();
+      if (!(n > 0)) return false;
+      add(c / n, d, n - g, std::sqrt(radial_var[i]));
+      if (!poses[i].face) continue;
+      const Vec3 e = face_up_vector(*poses[i].face);
+      const Vec3 t1 = e.unitOrthogonal(), t2 = e.cross(t1);
+      const double sd = std::sqrt(radial_var[i] + tilt_var);
+      add(t1, d, t1.dot(c), sd);
+      add(t2, d, t2.dot(c), sd);
+    }
+    // Prior on the cross terms, by forward differences (they depend on A only).
+    const Vec3 cross = cross_terms(a);
+    Eigen::Matrix<double, 3, 12> jac = Eigen::Matrix<double, 3, 12>::Zero();
+    for (int k = 0; k < 9; ++k) {
+      Mat3 ak = a;
+      ak(k / 3, k % 3) += step[k];
+      jac.col(k) = (cross_terms(ak) - cross) / step[k];
+    }
+    for (int t = 0; t < 3; ++t) ne.add(jac.row(t) / kTypicalNonorthogonality_rad, cross[t] / kTypicalNonorthogonality_rad);
+    ne.symmetrise();
+    return std::isfinite(ne.cost);
+  };
+  LeastSquaresOptions opt;
+  opt.s2_floor = 1.0;
+  auto fit = levenberg_marquardt(x0, normal_equations, "accelerometer fit", opt);
+  if (!fit) return fit.error();
+  if (fit->rank_deficient)
+    return make_error("posesClustered", "the static poses do not determine the accelerometer's parameters",
+                      "capture the six faces x+ .. z-: every case axis up and down once");
+  auto to_params = [&unpack_x](const Eigen::VectorXd& x) {
+    Mat3 a;
+    Vec3 b;
+    unpack_x(x, a, b);
+    return pack(from_gain_matrix(a.inverse(), b));
+  };
+  out.params = unpack(to_params(fit->x));
+  out.cov = propagate(to_params, fit->x, fit->covariance, step);
+  out.s2 = fit->s2;
+  return out;
 }
 
 }  // namespace
@@ -123,10 +240,15 @@ Result<Solution> solve_best_accel(const CalibrationRun& run, const BestContext& 
   if (model == EllipsoidModel::Diagonal)
     warnings.push_back(warning(
         "fewPoses",
-        fmt::format("{} static poses fix offsets and gains; the non-orthogonality of the axes (typically "
-                    "0.5 deg, up to about 0.4 % of g) is only estimated from the face directions, as well as they "
-                    "were placed",
-                    poses.size()),
+        face_count == 6
+            ? fmt::format("{} static poses are too few to measure the non-orthogonality of the axes; it comes "
+                          "from the directions of the six faces, as well as they were placed (1 deg of tilt costs "
+                          "about 0.5 % of g)",
+                          poses.size())
+            : fmt::format("{} static poses fix offsets and gains; the non-orthogonality of the axes (typically "
+                          "0.5 deg, up to about 0.4 % of g) is only estimated from the face directions, as well as "
+                          "they were placed",
+                          poses.size()),
         fmt::format("add at least {} 'pose' steps at tilted attitudes (corners and edges down)",
                     kFullModelMinPoses - poses.size())));
   const Ellipsoid& ell = fit->ellipsoid;  // |T(u - b)| = g, T in m/s² per count
@@ -273,9 +395,35 @@ Result<Solution> solve_best_accel(const CalibrationRun& run, const BestContext& 
   for (int i = 0; i < 6; ++i) step[i] = 1e-6 * tscale;
   for (int i = 6; i < 9; ++i) step[i] = 1e-4;
   for (int i = 9; i < 15; ++i) step[i] = 1e-7;
-  const ParameterCovariance cov = propagate(to_params, x, cov_x, step);
-  const CalibrationParameters params = unpack(to_params(x));
+  ParameterCovariance cov = propagate(to_params, x, cov_x, step);
+  CalibrationParameters params = unpack(to_params(x));
+  Mat3 axes_rotation = q;
+
+  // Six faces: the fit with the faces known replaces the ellipsoid's (the same poses, and the
+  // faces' directions as well); without all six the ellipsoid fit stands.
+  const auto dirs = fibonacci_sphere(200);
+  std::optional<FaceFit> face_fit;
+  if (face_vectors.size() == 6) {
+    std::array<const Pose*, 6> face_pose{};
+    for (const auto& p : poses)
+      if (p.face)
+        face_pose[std::size_t(std::find(std::begin(kAllFaces), std::end(kAllFaces), *p.face) - std::begin(kAllFaces))] =
+            &p;
+    std::vector<double> radial_var;
+    for (double w : weights) radial_var.push_back(1.0 / w);
+    // (Should it fail, the ellipsoid fit, which did not, stands.)
+    if (auto f = fit_with_faces(poses, radial_var, face_pose, g); f) {
+      face_fit = *f;
+      params = face_fit->params;
+      cov = face_fit->cov;
+      placement_rad = face_fit->placement_rad;
+      axes_rotation = best::orthogonal_factor(params.gain_matrix().inverse());
+    }
+  }
+  const bool from_faces = face_fit.has_value();
   if (auto v = validate(params); !v) return v.error();
+  auto calibrator = Calibrator::create(params);
+  if (!calibrator) return calibrator.error();
 
   Solution sol;
   sol.sensor = sensor;
@@ -284,7 +432,6 @@ Result<Solution> solve_best_accel(const CalibrationRun& run, const BestContext& 
   sol.output_unit = "m/s^2";
   sol.uncertainty = uncertainty_from(cov);
 
-  const auto dirs = fibonacci_sphere(200);
   const auto pred = predict_vector_errors(params, cov, g, dirs);
   sol.add_figure("predicted_norm_error_rms_pct", pred.norm_rms_pct, "%",
                  "predicted calibrated |g| error, RMS over all orientations (% of g)");
@@ -292,14 +439,16 @@ Result<Solution> solve_best_accel(const CalibrationRun& run, const BestContext& 
                  "predicted direction error against the case axes, RMS over all orientations");
   double res_ss = 0;
   for (const auto& p : poses) {
-    const double e = (ell.apply(p.mean).norm() - g) / g * 100.0;
+    const double e = (calibrator->apply(p.mean).norm() - g) / g * 100.0;
     res_ss += e * e;
   }
   sol.add_figure("residual_norm_rms_pct", std::sqrt(res_ss / double(poses.size())), "%",
                  "RMS of |g| misfit over the static poses used (% of g)");
-  for (const auto& [label, raw_c] : face_vectors) {
-    const auto f = parse_face(label);
-    const Vec3 c = decouple * raw_c;
+  for (const auto& p : poses) {
+    if (!p.face) continue;
+    const std::string& label = p.label;
+    const auto f = p.face;
+    const Vec3 c = calibrator->apply(p.mean);
     sol.add_figure(fmt::format("face_{}_norm_error_pct", label), (c.norm() - g) / g * 100.0, "%",
                    fmt::format("calibrated |g| error on face {}", label));
     sol.add_figure(fmt::format("face_{}_direction_deg", label), angle_between_deg(c, face_up_vector(*f)), "deg",
@@ -313,9 +462,10 @@ Result<Solution> solve_best_accel(const CalibrationRun& run, const BestContext& 
   sol.add_figure("pose_count", double(poses.size()), "", "static poses used");
   sol.add_figure("face_count", double(face_count), "", "faces used for the alignment");
   sol.add_figure("related_pose_count", double(extra_from_related), "", "static poses taken from related runs");
-  sol.add_figure("model_parameters", double(parameter_count(model)), "",
-                 "intrinsic parameters fitted: 9 = offset, gains, non-orthogonality; 6 = offset and gains");
-  const double to_datasheet = rotation_angle_deg(q * q0.transpose());
+  sol.add_figure("model_parameters", from_faces ? 12.0 : double(parameter_count(model)), "",
+                 "parameters fitted: 12 = offset and gain matrix with the six faces known; 9 = offset, gains and "
+                 "non-orthogonality (ellipsoid); 6 = offset and gains");
+  const double to_datasheet = rotation_angle_deg(axes_rotation * q0.transpose());
   sol.add_figure("rotation_from_datasheet_deg", to_datasheet, "deg",
                  "rotation between the fitted axes and the datasheet orientation");
   if (to_datasheet > kUnexpectedOrientation_deg && faces_fix_rotation)
@@ -324,11 +474,12 @@ Result<Solution> solve_best_accel(const CalibrationRun& run, const BestContext& 
         fmt::format("the fitted axes are {:.0f} deg away from the datasheet orientation", to_datasheet),
         "fine if you use your own axis convention; otherwise check that each face step had the named axis up"));
 
-  if (fit->lsq.s2 > kPoorFitS2)
+  const double fit_s2 = from_faces ? face_fit->s2 : fit->lsq.s2;
+  if (fit_s2 > kPoorFitS2)
     warnings.push_back(warning(
         "poorFit",
         fmt::format("the static poses disagree by {:.3f} % of g RMS, {:.0f} times more than their noise explains",
-                    std::sqrt(res_ss / double(poses.size())), std::sqrt(fit->lsq.s2)),
+                    std::sqrt(res_ss / double(poses.size())), std::sqrt(fit_s2)),
         "hold the device still on a steady surface during every static step and repeat the worst ones"));
   if (pred.norm_rms_pct > kRefuseNormErrorPct)
     return make_error("poorAccuracy",

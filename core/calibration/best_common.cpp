@@ -157,13 +157,20 @@ std::optional<AccelReference> accel_reference(const CalibrationRun& run, const B
   if (ctx.accel && streams(ctx.accel_sensor) && validate(*ctx.accel))
     return AccelReference{ctx.accel_sensor, *ctx.accel, "context"};
   // An accelerometer run of the same device, solved here.
+  // An accelerometer run of the same device, solved here: for its own accelerometer, or for
+  // the other one when only that streams in this run (a face run records both).
   for (const CalibrationRun* rel : ctx.related_runs) {
     if (!rel || (rel->sensor != SensorKind::LnAccel && rel->sensor != SensorKind::WrAccel)) continue;
-    if (!streams(rel->sensor)) continue;
-    BestContext sub;
-    sub.gravity_mps2 = ctx.gravity_mps2;
-    auto sol = solve_best_accel(*rel, sub);
-    if (sol) return AccelReference{rel->sensor, sol->parameters, "related run"};
+    const SensorKind other = rel->sensor == SensorKind::LnAccel ? SensorKind::WrAccel : SensorKind::LnAccel;
+    for (SensorKind s : {rel->sensor, other}) {
+      if (!streams(s)) continue;
+      CalibrationRun acc = *rel;
+      acc.sensor = s;
+      BestContext sub;
+      sub.gravity_mps2 = ctx.gravity_mps2;
+      auto sol = solve_best_accel(acc, sub);
+      if (sol) return AccelReference{s, sol->parameters, "related run"};
+    }
   }
   // The run's own still poses, when there are enough to fit the intrinsics (the axes then
   // stay the datasheet's, which only rotates the reference frame).

@@ -22,6 +22,12 @@ constexpr double kGravityFloor_rad = 0.01 * kRadPerDeg;
 constexpr double kGravityFloorDatasheet_rad = 0.3 * kRadPerDeg;
 // A turn axis closer than this to the vertical hides its closure from gravity.
 constexpr double kClosureObservableDeg = 20.0;
+// A measured closure is applied when it exceeds this many of its SDs. The relative error of a
+// closure measured through a calibrated / datasheet accelerometer (datasheet: gains about 2 %,
+// axes 1 deg, offsets a few % of g; the simulated Shimmer3 shows up to 8 %).
+constexpr double kClosureSignificance = 3.0;
+constexpr double kCalibratedAccelRelativeError = 0.003;
+constexpr double kDatasheetAccelRelativeError = 0.1;
 constexpr double kTurnAngleTolerance_deg = 30.0;
 constexpr double kWarnDrift_dps_per_s = 0.002;
 constexpr double kWarnScalePct = 0.3;
@@ -33,14 +39,29 @@ struct BiasSample {
   Vec3 var_mean;  // variance of the mean, counts²
 };
 
-// Piecewise-linear bias through the still stretches, constant beyond the first and last.
+// The bias during the run: the weighted mean of the still stretches when they agree within
+// their noise (every stretch then helps every turn, the long stationary step most), else
+// piecewise linear through them, constant beyond the first and last (warm-up drift).
 class BiasModel {
  public:
   explicit BiasModel(std::vector<BiasSample> s) : s_(std::move(s)) {
     std::sort(s_.begin(), s_.end(), [](const auto& a, const auto& b) { return a.t_s < b.t_s; });
+    Vec3 sw = Vec3::Zero(), swy = Vec3::Zero();
+    for (const auto& b : s_) {
+      sw += b.var_mean.cwiseInverse();
+      swy += b.mean.cwiseQuotient(b.var_mean);
+    }
+    if (s_.empty()) return;
+    const Vec3 mean = swy.cwiseQuotient(sw);
+    double chi2 = 0;
+    for (const auto& b : s_) chi2 += (b.mean - mean).cwiseAbs2().cwiseQuotient(b.var_mean).sum();
+    // Consistent with a constant: χ² within 3 SD of its expectation (3(n − 1) degrees of freedom).
+    const double dof = 3.0 * double(s_.size() - 1);
+    if (chi2 <= dof + 3.0 * std::sqrt(2.0 * dof)) constant_ = mean;
   }
   Vec3 at(double t) const {
     if (s_.empty()) return Vec3::Zero();
+    if (constant_) return *constant_;
     if (t <= s_.front().t_s) return s_.front().mean;
     if (t >= s_.back().t_s) return s_.back().mean;
     const auto hi = std::upper_bound(s_.begin(), s_.end(), t, [](double x, const auto& b) { return x < b.t_s; });
@@ -52,6 +73,7 @@ class BiasModel {
 
  private:
   std::vector<BiasSample> s_;
+  std::optional<Vec3> constant_;
 };
 
 struct Transition {
@@ -61,8 +83,16 @@ struct Transition {
   bool has_gravity = false;
   Vec3 a0 = Vec3::Zero(), a1 = Vec3::Zero();  // unit gravity before / after
   double sigma_rad = 0;
+  double noise_sigma_rad = 0;  // sigma_rad without the accelerometer calibration floor
   int shimmer_axis = -1;      // 0..2 for rotate-x|y|z
   bool closure_observable = false;
+  // A Shimmer turn whose closure, as gravity measures it, is not significant: 360 deg is kept
+  // (the Shimmer method's assumption) with this SD instead of the gravity residual.
+  std::optional<double> closure_bound_deg;
+  // For a full turn, gravity sees only the closure (to first order): a Shimmer turn's gravity
+  // residual is used only when that is observable and significant. Otherwise it could only fit
+  // noise, through the product of closure and axis tilt.
+  bool gravity_in_fit() const { return has_gravity && !closure_bound_deg && (shimmer_axis < 0 || closure_observable); }
 };
 
 Mat3 right_jacobian(const Vec3& phi) {
@@ -205,8 +235,8 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
                      gb1.variance.sum() / double(std::max<std::size_t>(gb1.n, 1))) / 3.0;
           const double duration = gs.t_s[std::min(end, gs.size() - 1)] - gs.t_s[begin];
           const double bias_rad = std::sqrt(bias_var_counts) / ds->sensitivity.mean() * duration * kRadPerDeg;
-          t.sigma_rad = std::sqrt(dir_var(s0, g0) + dir_var(s1, g1) + gravity_floor * gravity_floor +
-                                  0.5 * bias_rad * bias_rad);
+          t.noise_sigma_rad = std::sqrt(dir_var(s0, g0) + dir_var(s1, g1) + 0.5 * bias_rad * bias_rad);
+          t.sigma_rad = std::hypot(t.noise_sigma_rad, gravity_floor);
         }
       }
       transitions.push_back(std::move(t));
@@ -292,7 +322,7 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
     Vec3 r;
     Eigen::Matrix<double, 3, 9> jac;
     for (const auto& t : transitions) {
-      if (t.has_gravity) {
+      if (t.gravity_in_fit()) {
         gravity_residual(g, t, r, jac, scratch_e, scratch_jr);
         for (int c = 0; c < 3; ++c) ne.add(jac.row(c) / t.sigma_rad, r[c] / t.sigma_rad);
       }
@@ -300,7 +330,7 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
         const Vec3 phi = g * t.w;  // deg
         for (int c = 0; c < 3; ++c) {
           const bool along = c == t.shimmer_axis;
-          const double sd = along ? kClosurePrior_deg : 360.0 * kAxisPrior_rad;
+          const double sd = along ? t.closure_bound_deg.value_or(kClosurePrior_deg) : 360.0 * kAxisPrior_rad;
           Eigen::Matrix<double, 1, 9> row = Eigen::Matrix<double, 1, 9>::Zero();
           for (int b = 0; b < 3; ++b) row[3 * c + b] = t.w[b] / sd;
           ne.add(row, ((along ? phi[c] - 360.0 : phi[c])) / sd);
@@ -317,6 +347,28 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
   // The problem's own normal equations fill the upper triangle through NormalEquations::add.
   auto fit = levenberg_marquardt(x0, normal_equations, "gyroscope fit", lso);
   if (!fit) return fit.error();
+  // The closure of a Shimmer turn measured from gravity is applied only when it is significant
+  // against its own uncertainty: the gravity directions' noise seen about the turn axis and the
+  // accelerometer's calibration state (its gain and axis errors scale the measured closure).
+  // Otherwise the Shimmer method's 360 deg stands, with the bound gravity puts on the closure.
+  const double accel_relative_error =
+      !ref ? 0.0 : (ref->source == "context" || ref->source == "related run") ? kCalibratedAccelRelativeError
+                                                                              : kDatasheetAccelRelativeError;
+  bool refit = false;
+  for (auto& t : transitions) {
+    if (t.shimmer_axis < 0 || !t.has_gravity || !t.closure_observable) continue;
+    const Vec3 phi = from_row_major(fit->x) * t.w;
+    const double closure_deg = phi.norm() - 360.0;
+    const double sin_axis = std::max(phi.normalized().cross(t.a0).norm(), 1e-3);
+    const double sd_deg = std::hypot(t.noise_sigma_rad * kDegPerRad / sin_axis, accel_relative_error * closure_deg);
+    if (std::abs(closure_deg) > kClosureSignificance * sd_deg) continue;
+    t.closure_bound_deg = std::hypot(sd_deg, closure_deg);
+    refit = true;
+  }
+  if (refit) {
+    fit = levenberg_marquardt(x0, normal_equations, "gyroscope fit", lso);
+    if (!fit) return fit.error();
+  }
   if (fit->rank_deficient)
     return make_error("tooFewTurns", "the turns do not determine the gyroscope's gains and axes",
                       "do rotate-x, rotate-y and rotate-z, or 12 or more turns between static poses (multi-pose)");
@@ -387,8 +439,13 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
     sol.add_figure(fmt::format("turn_{}_deg", t.label), angle, "deg",
                    fmt::format("angle turned during {} (360 is a perfect turn)", t.label));
     sol.add_figure(fmt::format("closure_{}_deg", t.label), angle - 360.0, "deg",
-                   t.closure_observable ? fmt::format("closure error of {}, measured from gravity", t.label)
-                                        : fmt::format("closure error of {} (not observable: axis near vertical)", t.label));
+                   t.closure_bound_deg
+                       ? fmt::format("closure error of {}: gravity sees none beyond its noise ({:.3f} deg), so 360 "
+                                     "deg is kept",
+                                     t.label, *t.closure_bound_deg)
+                   : t.closure_observable
+                       ? fmt::format("closure error of {}, measured from gravity", t.label)
+                       : fmt::format("closure error of {} (not observable: axis near vertical)", t.label));
   }
   double grav_ss = 0;
   std::vector<Mat3> e, jr;

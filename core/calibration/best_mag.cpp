@@ -510,11 +510,28 @@ Result<Solution> solve_best_mag(const CalibrationRun& run, const BestContext& ct
     return make_error("poorAccuracy",
                       fmt::format("the calibration would leave a |m| error of about {:.1f} % RMS", pred.norm_rms_pct),
                       "also turn the device upside down and on its sides, slowly, for 30 s or more");
-  if (cand.fit.model == EllipsoidModel::Full && (pred.norm_rms_pct > kWarnNormPct || heading > kWarnHeadingDeg))
+  if (cand.fit.model == EllipsoidModel::Full && pred.norm_rms_pct > kWarnNormPct)
     warnings.push_back(warning("poorAccuracy",
                                fmt::format("predicted |m| error {:.2f} % RMS, heading {:.2f} deg RMS",
                                            pred.norm_rms_pct, heading),
                                "rotate longer and more evenly; add static poses for the alignment"));
+  else if (cand.fit.model == EllipsoidModel::Full && heading > kWarnHeadingDeg) {
+    // |m| is fine, so say what limits the heading: the rotation to the case or the intrinsics.
+    const double heading_intrinsic = predict_heading_error_deg(
+        params, shimmer_covariance(ell, q, cand.covariance, Mat3::Zero()), radius, dip_deg.value_or(kDefaultDipDeg));
+    const bool from_rotation = heading_intrinsic <= kWarnHeadingDeg;
+    warnings.push_back(warning(
+        "poorHeading",
+        from_rotation
+            ? fmt::format("predicted heading error {:.2f} deg RMS, because the rotation to the case rests on {} "
+                          "static pose(s); the |m| error ({:.2f} % RMS) is fine",
+                          heading, alignment_poses, pred.norm_rms_pct)
+            : fmt::format("predicted heading error {:.2f} deg RMS although the |m| error is fine ({:.2f} % RMS): the "
+                          "readings leave gains and soft iron uncertain in some directions",
+                          heading, pred.norm_rms_pct),
+        from_rotation ? "hold the device still in 10 or more attitudes spread over all directions (pose steps)"
+                      : "rotate longer and more evenly, turning each case axis down into the ground once"));
+  }
   sol.warnings = std::move(warnings);
   return sol;
 }

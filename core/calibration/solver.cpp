@@ -1,5 +1,6 @@
 #include "core/calibration/solver.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fmt/format.h>
 
@@ -72,8 +73,19 @@ Result<Solution> solve_shimmer(const CalibrationRun& run, const SolveContext& ct
 
 BestContext best_context(const CalibrationRun& run, const SolveContext& ctx) {
   BestContext best;
-  best.accel = ctx.alignment_reference;
-  best.accel_sensor = alignment_reference_sensor(run.device.hardware).value_or(SensorKind::LnAccel);
+  const SensorKind reference = alignment_reference_sensor(run.device.hardware).value_or(SensorKind::LnAccel);
+  const SensorKind other = reference == SensorKind::LnAccel ? SensorKind::WrAccel : SensorKind::LnAccel;
+  auto streams = [&run](SensorKind s) {
+    return std::any_of(run.steps.begin(), run.steps.end(), [s](const StepCapture& st) { return st.of(s).size() > 0; });
+  };
+  // A calibrated accelerometer is only of use to the best solvers when it streams in the run.
+  if (ctx.other_accel && !(ctx.alignment_reference && streams(reference)) && streams(other)) {
+    best.accel = ctx.other_accel;
+    best.accel_sensor = other;
+  } else {
+    best.accel = ctx.alignment_reference;
+    best.accel_sensor = reference;
+  }
   best.related_runs = ctx.related_runs;
   best.gravity_mps2 = ctx.gravity_mps2;
   best.field_gauss = ctx.field_gauss;

@@ -20,6 +20,10 @@ struct SolveContext {
   // (Shimmer3: wrAccel, Shimmer2/2r: lnAccel, see alignment_reference_sensor), if that
   // accelerometer has been calibrated ("in application" parameters).
   std::optional<CalibrationParameters> alignment_reference;
+  // Calibrated parameters of the device's other accelerometer, when known (Shimmer3: lnAccel).
+  // The best method takes a gyroscope's or magnetometer's gravity reference from a calibrated
+  // accelerometer that streams in the run: the alignment reference first, else this one.
+  std::optional<CalibrationParameters> other_accel;
   // Other runs of the same device (e.g. an accelerometer run's still intervals for the
   // magnetometer dip alignment, or gyro/mag runs' still intervals for the accelerometer fit).
   std::vector<const CalibrationRun*> related_runs;

@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "core/calibration/best.hpp"
+#include "core/calibration/solver.hpp"
 #include "core/sim/metrics.hpp"
 #include "core/sim/motion.hpp"
 #include "core/sim/scenario.hpp"
@@ -145,7 +146,7 @@ TEST(BestAccel, SixFacesOnlyFallBackGracefullyAndBeatTheShimmerMethod) {
       const auto t = accel_trial(3000 + uint64_t(i), placement, 0);
       ASSERT_TRUE(t.solution.ok()) << t.solution.error().message;
       const Solution& s = *t.solution;
-      EXPECT_EQ(s.figure("model_parameters")->value, 6.0);
+      EXPECT_EQ(s.figure("model_parameters")->value, 12.0);
       EXPECT_TRUE(
           std::any_of(s.warnings.begin(), s.warnings.end(), [](const Warning& w) { return w.code == "fewPoses"; }));
       EXPECT_TRUE(s.parameters.alignment.allFinite() && s.uncertainty->sensitivity_sd.allFinite());
@@ -158,6 +159,43 @@ TEST(BestAccel, SixFacesOnlyFallBackGracefullyAndBeatTheShimmerMethod) {
     EXPECT_LT(median(err), anchor);
     EXPECT_LT(median(pred) / median(err), 2.0);
     EXPECT_GT(median(pred) / median(err), 0.5);
+  }
+}
+
+// Faces placed exactly and nothing else: the least-squares estimate given the known faces is the
+// Ferraris solution, so the best method must do at least as well as the Shimmer method, on
+// every accelerometer of both hardware generations.
+TEST(BestAccel, PerfectlyPlacedSixFacesAreAtLeastAsGoodAsTheShimmerMethod) {
+  constexpr int kCleanTrials = 20;
+  struct Case {
+    const char* name;
+    sensors::Hardware hardware;
+    SensorKind sensor;
+  };
+  for (const Case& c : {Case{"Shimmer3 lnAccel", sensors::Hardware::Shimmer3, SensorKind::LnAccel},
+                        Case{"Shimmer3 wrAccel", sensors::Hardware::Shimmer3, SensorKind::WrAccel},
+                        Case{"Shimmer2r lnAccel", sensors::Hardware::Shimmer2r, SensorKind::LnAccel}}) {
+    std::vector<double> best, shimmer;
+    for (int i = 0; i < kCleanTrials; ++i) {
+      const uint64_t seed = 7000 + uint64_t(i);
+      ImuModel model = c.hardware == sensors::Hardware::Shimmer3 ? sim::make_shimmer3_model(seed)
+                                                                 : sim::make_shimmer2r_model(seed);
+      ScenarioBuilder b(model, sim::device_info_for(model, c.hardware, 51.2), c.sensor, seed * 3 + 1);
+      for (Face f : kAllFaces) b.face(f, 0.0);
+      const auto truth = *model.truth(c.sensor);
+      const auto sb = solve(b.run(), Method::Best);
+      const auto ss = solve(b.run(), Method::Shimmer);
+      ASSERT_TRUE(sb.ok()) << c.name << ": " << sb.error().message;
+      ASSERT_TRUE(ss.ok()) << c.name << ": " << ss.error().message;
+      EXPECT_EQ(sb->figure("model_parameters")->value, 12.0);
+      sim::Rng r1(seed), r2(seed);
+      best.push_back(sim::vector_errors(sb->parameters, truth, kStandardGravity, 500, r1).norm_pct.rms);
+      shimmer.push_back(sim::vector_errors(ss->parameters, truth, kStandardGravity, 500, r2).norm_pct.rms);
+      EXPECT_LE(best.back(), 1.05 * shimmer.back() + 0.002) << c.name << ", trial " << i;
+    }
+    std::printf("[best accel] %s, 6 faces placed exactly, %d trials: |g| error RMS best %.4f %%, Shimmer %.4f %%\n",
+                c.name, kCleanTrials, median(best), median(shimmer));
+    EXPECT_LE(median(best), median(shimmer) * 1.02 + 0.001) << c.name;
   }
 }
 
@@ -174,7 +212,7 @@ TEST(BestAccel, StillIntervalsOfARelatedGyroRunAddPoses) {
   auto sol = solve_best(acc.run(), ctx);
   ASSERT_TRUE(sol.ok()) << sol.error().message;
   EXPECT_GE(sol->figure("related_pose_count")->value, 13.0);
-  EXPECT_EQ(sol->figure("model_parameters")->value, 9.0);
+  EXPECT_EQ(sol->figure("model_parameters")->value, 12.0);  // six faces: the fit with the faces known, over all poses
   sim::Rng rng(3);
   const auto e = sim::vector_errors(sol->parameters, *model.truth(SensorKind::LnAccel), kStandardGravity, 1000, rng);
   EXPECT_LT(e.norm_pct.rms, 0.03);

@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "core/calibration/best.hpp"
+#include "core/calibration/solver.hpp"
 #include "core/sim/metrics.hpp"
 #include "core/sim/motion.hpp"
 #include "core/sim/scenario.hpp"
@@ -263,6 +264,86 @@ TEST(BestGyro, DatasheetGravityIsWarnedAbout) {
   std::printf("[best gyro] datasheet gravity, 8 turns: scale error %.3f %%, predicted %.3f %%\n", e2.scale_rms_pct,
               sol2->figure("predicted_scale_error_rms_pct")->value);
   EXPECT_GT(sol2->figure("predicted_scale_error_rms_pct")->value, 0.5 * e2.scale_rms_pct);
+}
+
+// Exact 360 deg turns about the case axes: nothing for gravity to correct, so the best method
+// must do at least as well as the Shimmer method, with the accelerometer uncalibrated
+// (datasheet) or calibrated (given through SolveContext), on both hardware generations, with z
+// turned on its side and flat on the table (about the vertical, as the emulator's procedure does).
+TEST(BestGyro, ExactTurnsAreAtLeastAsGoodAsTheShimmerMethod) {
+  constexpr int kCleanTrials = 15;
+  for (sensors::Hardware hw : {sensors::Hardware::Shimmer3, sensors::Hardware::Shimmer2r}) {
+    for (bool calibrated : {false, true}) {
+      for (bool z_flat : {false, true}) {
+        std::vector<double> best, shimmer;
+        for (int i = 0; i < kCleanTrials; ++i) {
+          const uint64_t seed = 8000 + uint64_t(i);
+          ImuModel model = hw == sensors::Hardware::Shimmer3 ? sim::make_shimmer3_model(seed)
+                                                             : sim::make_shimmer2r_model(seed);
+          ScenarioBuilder b(model, sim::device_info_for(model, hw, 51.2), SensorKind::Gyro, seed * 5 + 2);
+          b.reposition(sim::face_up_attitude(Face::ZPlus, 30.0));
+          b.stationary(5.0);
+          b.turn(0);
+          b.turn(1);
+          if (!z_flat) b.reposition(sim::face_up_attitude(Face::XPlus, 10.0));
+          b.turn(2);
+          SolveContext ctx;
+          if (calibrated) {
+            const SensorKind ref = *alignment_reference_sensor(hw);
+            ctx.alignment_reference = *model.truth(ref);
+            if (hw == sensors::Hardware::Shimmer3) ctx.other_accel = *model.truth(SensorKind::LnAccel);
+          }
+          const auto sb = solve(b.run(), Method::Best, ctx);
+          const auto ss = solve(b.run(), Method::Shimmer, ctx);
+          ASSERT_TRUE(sb.ok()) << sb.error().message;
+          ASSERT_TRUE(ss.ok()) << ss.error().message;
+          EXPECT_EQ(has_warning(*sb, "accelUncalibrated"), !calibrated);
+          const auto truth = *model.truth(SensorKind::Gyro);
+          sim::Rng r1(seed), r2(seed);
+          best.push_back(sim::gyro_errors(sb->parameters, truth, 200, r1).scale_rms_pct);
+          shimmer.push_back(sim::gyro_errors(ss->parameters, truth, 200, r2).scale_rms_pct);
+          // Per run the two differ by the noise of their bias estimates (Shimmer2r: about 0.02 %);
+          // a correction that is not there (the fault this guards against cost 0.17 %) is larger.
+          EXPECT_LE(best.back(), shimmer.back() + 0.05) << "trial " << i;
+        }
+        std::printf("[best gyro] %s, exact turns, z %s, accelerometer %s, %d trials: scale error RMS best %.4f %%, "
+                    "Shimmer %.4f %%\n",
+                    std::string(sensors::hardware_name(hw)).c_str(), z_flat ? "flat" : "on its side",
+                    calibrated ? "calibrated" : "datasheet", kCleanTrials, median(best), median(shimmer));
+        EXPECT_LE(median(best), 1.02 * median(shimmer) + 0.001);
+      }
+    }
+  }
+}
+
+TEST(BestGyro, TheCalibratedAccelerometerThatStreamsIsUsed) {
+  ImuModel model = sim::make_shimmer3_model(76);
+  ScenarioBuilder b(model, sim::device_info_for(model, sensors::Hardware::Shimmer3, 51.2), SensorKind::Gyro, 3);
+  b.stationary(5.0);
+  b.turns_between_poses(8);
+  CalibrationRun run = b.take_run();
+  for (auto& step : run.steps) step.of(SensorKind::WrAccel) = SensorSeries{};  // only lnAccel streams
+  // The alignment reference (wrAccel) alone is of no use here: datasheet gravity, with a warning.
+  SolveContext only_reference;
+  only_reference.alignment_reference = *model.truth(SensorKind::WrAccel);
+  auto sol = solve(run, Method::Best, only_reference);
+  ASSERT_TRUE(sol.ok()) << sol.error().message;
+  EXPECT_TRUE(has_warning(*sol, "accelUncalibrated"));
+  // With the streaming accelerometer's parameters, gravity is calibrated.
+  SolveContext both = only_reference;
+  both.other_accel = *model.truth(SensorKind::LnAccel);
+  sol = solve(run, Method::Best, both);
+  ASSERT_TRUE(sol.ok()) << sol.error().message;
+  EXPECT_FALSE(has_warning(*sol, "accelUncalibrated"));
+  // A related face run of the other accelerometer calibrates the one that streams.
+  ScenarioBuilder faces(model, sim::device_info_for(model, sensors::Hardware::Shimmer3, 51.2), SensorKind::WrAccel, 4);
+  for (Face f : kAllFaces) faces.face(f);
+  const CalibrationRun face_run = faces.take_run();
+  SolveContext related;
+  related.related_runs = {&face_run};
+  sol = solve(run, Method::Best, related);
+  ASSERT_TRUE(sol.ok()) << sol.error().message;
+  EXPECT_FALSE(has_warning(*sol, "accelUncalibrated"));
 }
 
 }  // namespace

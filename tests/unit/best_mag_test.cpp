@@ -296,5 +296,19 @@ TEST(BestMag, Shimmer2rMagnetometer) {
   EXPECT_LT(h.rms, 0.3);
 }
 
+TEST(BestMag, AGoodFieldFitWithoutAlignmentWarnsAboutHeadingOnly) {
+  // Full-sphere tumble, no static poses: |m| is fine, the rotation to the case is the datasheet's.
+  const auto t = mag_trial(91, Rotation::FullSphere, 0);
+  ASSERT_TRUE(t.solution.ok()) << t.solution.error().message;
+  const Solution& s = *t.solution;
+  EXPECT_LT(s.figure("predicted_norm_error_rms_pct")->value, 0.5);
+  EXPECT_GT(s.figure("predicted_heading_error_rms_deg")->value, 1.0);
+  EXPECT_FALSE(has_warning(s, "poorAccuracy"));
+  EXPECT_TRUE(has_warning(s, "poorHeading"));
+  EXPECT_TRUE(has_warning(s, "noDipAlignment"));
+  const auto w = std::find_if(s.warnings.begin(), s.warnings.end(), [](const Warning& x) { return x.code == "poorHeading"; });
+  EXPECT_NE(w->message.find("rotation to the case"), std::string::npos) << w->message;
+}
+
 }  // namespace
 }  // namespace shimmercal::calibration
