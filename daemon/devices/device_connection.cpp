@@ -366,6 +366,7 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
 
   static awaitable<void> read_loop(std::shared_ptr<Impl> self, std::shared_ptr<links::Link> l, uint64_t gen) {
     std::array<uint8_t, 4096> buffer;
+    asio::steady_timer pause(self->strand);
     for (;;) {
       auto [ec, n] = co_await l->async_read_some(asio::buffer(buffer), nothrow_awaitable);
       if (gen != self->link_generation) co_return;
@@ -374,6 +375,14 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
         co_return;
       }
       self->on_bytes(std::span<const uint8_t>(buffer.data(), n));
+      // A full buffer means a backlog: read on at once. A command waiting for its reply
+      // is not held up either.
+      if (self->state != DeviceState::Streaming || self->in_flight || n == buffer.size()) continue;
+      const auto interval = self->opt.stream_read_interval;
+      if (interval.count() <= 0) continue;
+      pause.expires_at(Clock::time_point((Clock::now().time_since_epoch() / interval + 1) * interval));
+      co_await pause.async_wait(nothrow_awaitable);
+      if (gen != self->link_generation) co_return;
     }
   }
 

@@ -38,6 +38,11 @@ struct ConnectionOptions {
   std::chrono::milliseconds backoff_initial{500};
   std::chrono::milliseconds backoff_max{15000};
   std::chrono::milliseconds counters_interval{5000}; // deviceCounters events while connected
+  // While streaming, the pause between reads of the link (0: read as soon as bytes arrive).
+  // One read then takes several packets instead of one, which saves most of the per-read
+  // cost (syscalls, wake-ups) at 512 Hz; the pauses of all devices end on the same grid of
+  // the steady clock, so one wake-up serves them all. It adds at most this much latency.
+  std::chrono::milliseconds stream_read_interval{10};
 };
 
 class DeviceConnection {

@@ -37,6 +37,7 @@ struct Options {
   int subscribers = 4;
   double seconds = 10;
   int batch_ms = 25;
+  int io_threads = 0;  // 0: the daemon's default
 };
 
 bool parse(int argc, char** argv, Options& o) {
@@ -49,6 +50,7 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--subscribers") o.subscribers = std::stoi(v);
     else if (a == "--seconds") o.seconds = std::stod(v);
     else if (a == "--batch-ms") o.batch_ms = std::stoi(v);
+    else if (a == "--io-threads") o.io_threads = std::stoi(v);
     else return false;
   }
   return o.devices >= 1 && o.devices <= 64 && o.subscribers >= 1 && o.seconds > 0;
@@ -106,7 +108,7 @@ double percentile(std::vector<double>& v, double p) {
 int main(int argc, char** argv) {
   Options o;
   if (!parse(argc, argv, o)) {
-    std::fprintf(stderr, "usage: daemon_load [--devices N] [--rate HZ] [--subscribers M] [--seconds S] [--batch-ms B]\n");
+    std::fprintf(stderr, "usage: daemon_load [--devices N] [--rate HZ] [--subscribers M] [--seconds S] [--batch-ms B] [--io-threads T]\n");
     return 2;
   }
   SimProcess sim({"--devices", std::to_string(o.devices), "--profile", "shimmer3-ls016", "--tcp-base-port", "0",
@@ -121,8 +123,11 @@ int main(int argc, char** argv) {
     uris.push_back("tcp://127.0.0.1:" + std::to_string(line["tcpPort"].get<int>()));
   }
   sim.read_line();  // ready
-  DaemonProcess daemon({"--stream-batch-ms", std::to_string(o.batch_ms), "--log-level", "warn", "--max-connections", "1000",
-                        "--rate-limit-per-s", "100000", "--rate-limit-burst", "100000", "--send-queue-messages", "4096"});
+  std::vector<std::string> daemon_args{"--stream-batch-ms", std::to_string(o.batch_ms), "--log-level", "warn",
+                                       "--max-connections", "1000", "--rate-limit-per-s", "100000",
+                                       "--rate-limit-burst", "100000", "--send-queue-messages", "4096"};
+  if (o.io_threads > 0) daemon_args.insert(daemon_args.end(), {"--io-threads", std::to_string(o.io_threads)});
+  DaemonProcess daemon(daemon_args);
   if (!daemon.start()) {
     std::fprintf(stderr, "shimmercald did not start:\n%s\n", daemon.log().c_str());
     return 1;
