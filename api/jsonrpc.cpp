@@ -4,6 +4,9 @@
 
 #include <fmt/format.h>
 
+#include <array>
+#include <cmath>
+
 namespace shimmercal::api {
 namespace {
 
@@ -149,5 +152,19 @@ std::string make_subscription_notification(std::string_view method, std::string_
 }
 
 std::string to_text(const json& value) { return value.dump(-1, ' ', false, json::error_handler_t::replace); }
+
+void append_json_number(std::string& out, double value) {
+  // nlohmann's own number writer (the one its serializer calls), so that the text is the
+  // same bytes: its Grisu2 digits are not always the shortest round trip std::to_chars
+  // would give (0.5674400000000001 for 0.56744), and a stream's text should not depend on
+  // which path wrote it. The unit test StreamDataText.* holds this to dump().
+  if (!std::isfinite(value)) {
+    out += "null";
+    return;
+  }
+  std::array<char, 64> text;
+  char* end = nlohmann::detail::to_chars(text.data(), text.data() + text.size(), value);
+  out.append(text.data(), static_cast<std::size_t>(end - text.data()));
+}
 
 }  // namespace shimmercal::api

@@ -57,4 +57,9 @@ std::string make_subscription_notification(std::string_view method, std::string_
 // to guard) is replaced rather than aborting the reply.
 std::string to_text(const nlohmann::json& value);
 
+// Appends a number exactly as to_text(json(value)) writes it ("512.0", "-0.0012",
+// "1e-05", "null" for NaN), without a json value: for results written directly as text on
+// hot paths.
+void append_json_number(std::string& out, double value);
+
 }  // namespace shimmercal::api

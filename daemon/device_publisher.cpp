@@ -10,6 +10,7 @@
 
 #include "api/client.hpp"
 #include "api/device_methods.hpp"
+#include "api/jsonrpc.hpp"
 #include "core/calibration/parameters.hpp"
 
 namespace shimmercal::daemon {
@@ -26,6 +27,47 @@ std::vector<api::StreamChannel> stream_channels(const std::vector<api::SensorStr
     }
     for (const char* axis : {"X", "Y", "Z"}) out.push_back({std::string(sensors::sensor_api_name(s.sensor)) + axis, unit});
   }
+  return out;
+}
+
+StreamDataText::StreamDataText(std::string_view device, std::string_view kind,
+                               const std::vector<api::StreamChannel>& channels)
+    : columns_(channels.size()) {
+  json names = json::array(), units = json::array();
+  for (const auto& c : channels) {
+    names.push_back(c.name);
+    units.push_back(c.unit);
+  }
+  head_ = fmt::format(R"({{"channels":{},"device":{},"kind":{},"lost":)", api::to_text(names),
+                      api::to_text(json(device)), api::to_text(json(kind)));
+  units_ = fmt::format(R"(,"units":{}}})", api::to_text(units));
+}
+
+std::string StreamDataText::batch(uint64_t seq, double t0_s, double rate_hz, uint32_t lost,
+                                  std::span<const double> values) const {
+  std::string out;
+  // About 9 characters a value ("-1234.0,", "9.8123,").
+  out.reserve(head_.size() + units_.size() + 96 + values.size() * 9);
+  out += head_;
+  out += std::to_string(lost);
+  out += R"(,"rate_hz":)";
+  api::append_json_number(out, rate_hz);
+  out += R"(,"samples":[)";
+  const std::size_t rows = columns_ == 0 ? 0 : values.size() / columns_;
+  for (std::size_t r = 0; r < rows; ++r) {
+    if (r) out += ',';
+    out += '[';
+    for (std::size_t c = 0; c < columns_; ++c) {
+      if (c) out += ',';
+      api::append_json_number(out, values[r * columns_ + c]);
+    }
+    out += ']';
+  }
+  out += R"(],"seq":)";
+  out += std::to_string(seq);
+  out += R"(,"t0":)";
+  api::append_json_number(out, t0_s);
+  out += units_;
   return out;
 }
 
@@ -114,8 +156,7 @@ class DeviceSink final : public api::SampleSink {
     uint32_t lost = 0;
     std::vector<uint64_t> ticks;
     std::vector<double> values;
-    json channels = json::array();
-    json units = json::array();
+    std::optional<StreamDataText> text;  // from the layout
     void clear() {
       ticks.clear();
       values.clear();
@@ -148,7 +189,6 @@ class DeviceSink final : public api::SampleSink {
     for (auto& p : pending_) flush(p);
     generation_ = layout.generation;
     rate_hz_ = layout.rate_hz;
-    columns_ = layout.sensors.size() * 3;
     calibrators_.clear();
     for (const auto& s : layout.sensors) {
       auto c = calibration::Calibrator::create(s.parameters);
@@ -161,15 +201,9 @@ class DeviceSink final : public api::SampleSink {
     }
     for (const bool calibrated : {false, true}) {
       const auto channels = stream_channels(layout.sensors, calibrated);
-      json names = json::array(), units = json::array();
-      for (const auto& c : channels) {
-        names.push_back(c.name);
-        units.push_back(c.unit);
-      }
       for (auto& p : pending_) {
         if (p.calibrated != calibrated) continue;
-        p.channels = names;
-        p.units = units;
+        p.text.emplace(device_, calibrated ? "calibrated" : "raw", channels);
         p.phase = 0;
         p.batch_samples = std::max<std::size_t>(
             1, static_cast<std::size_t>(std::lround(layout.rate_hz / p.factor * double(batch_.count()) / 1000.0)));
@@ -180,21 +214,9 @@ class DeviceSink final : public api::SampleSink {
 
   void flush(Pending& p) {
     if (p.ticks.empty()) return;
-    json samples = json::array();
-    for (std::size_t i = 0; i < p.ticks.size(); ++i) {
-      json row = json::array();
-      for (std::size_t c = 0; c < columns_; ++c) row.push_back(p.values[i * columns_ + c]);
-      samples.push_back(std::move(row));
-    }
-    hub_.publish(p.topic, {{"device", device_},
-                           {"kind", p.calibrated ? "calibrated" : "raw"},
-                           {"seq", ++p.seq},
-                           {"t0", double(p.ticks.front()) / kTicksPerSecond},
-                           {"rate_hz", rate_hz_ / p.factor},
-                           {"lost", p.lost},
-                           {"channels", p.channels},
-                           {"units", p.units},
-                           {"samples", std::move(samples)}});
+    if (p.text)
+      hub_.publish_text(p.topic, p.text->batch(++p.seq, double(p.ticks.front()) / kTicksPerSecond, rate_hz_ / p.factor,
+                                             p.lost, p.values));
     p.clear();
   }
 
@@ -206,7 +228,6 @@ class DeviceSink final : public api::SampleSink {
   uint64_t decimations_version_ = 0;
   uint64_t generation_ = 0;
   double rate_hz_ = 0;
-  std::size_t columns_ = 0;
   std::vector<calibration::Calibrator> calibrators_;
   std::vector<Pending> pending_;
 };

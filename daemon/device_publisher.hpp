@@ -12,6 +12,8 @@
 // notStreaming rather than deviceNotFound.
 #include <chrono>
 #include <memory>
+#include <span>
+#include <string_view>
 #include <vector>
 
 #include "api/device_service.hpp"
@@ -24,6 +26,23 @@ namespace shimmercal::daemon {
 // The channels of a stream of these sensors: lnAccelX.. per sensor, units "counts" (raw) or
 // the sensor's calibrated unit.
 std::vector<api::StreamChannel> stream_channels(const std::vector<api::SensorStream>& sensors, bool calibrated);
+
+// The result text of the stream.data notifications of one stream, written directly rather
+// than built as a json tree and serialised (at 32 devices x 512 Hz the tree was most of the
+// publishing cost). The text is what api::to_text gives for the object {channels, device,
+// kind, lost, rate_hz, samples, seq, t0, units}: the keys in nlohmann's (sorted) order,
+// numbers as api::append_json_number writes them.
+class StreamDataText {
+ public:
+  StreamDataText(std::string_view device, std::string_view kind, const std::vector<api::StreamChannel>& channels);
+  // `values`: one row of channels.size() values per sample.
+  std::string batch(uint64_t seq, double t0_s, double rate_hz, uint32_t lost, std::span<const double> values) const;
+
+ private:
+  std::string head_;   // {"channels":[...],"device":"...","kind":"...","lost":
+  std::string units_;  // ,"units":[...]}
+  std::size_t columns_;
+};
 
 class DevicePublisher final : public api::StreamService {
  public:

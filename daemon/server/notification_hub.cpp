@@ -61,7 +61,10 @@ void NotificationHub::remove_client(uint64_t client) {
 
 std::size_t NotificationHub::publish(const std::string& topic, const nlohmann::json& result) {
   if (!has_subscribers(topic)) return 0;  // nothing to serialise for
-  const std::string text = api::to_text(result);
+  return publish_text(topic, api::to_text(result));
+}
+
+std::size_t NotificationHub::publish_text(const std::string& topic, std::string_view text) {
   // Subscribers locked below are released only after the mutex: the last reference to a
   // session may be dropped here, and its destructor calls remove_client().
   std::vector<std::shared_ptr<Subscriber>> keep_alive;

@@ -43,6 +43,8 @@ class NotificationHub {
   // Publishes `result` to the subscribers of `topic` as an "event" or "stream.data"
   // notification (by each subscription's delivery class). Returns how many received it.
   std::size_t publish(const std::string& topic, const nlohmann::json& result);
+  // The same with the result already serialised (a publisher that writes its text itself).
+  std::size_t publish_text(const std::string& topic, std::string_view result_json);
   // An event {type, device?, time, ...} to the "events" topic and to "events/<device>".
   // `time` is set to now when absent.
   void publish_event(std::string_view device, nlohmann::json event);
