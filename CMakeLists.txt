@@ -28,6 +28,17 @@ if(SHIMMERCAL_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# Link with lld when the toolchain has it (scripts/setup installs it): it links the test
+# programs several times faster than the default linker on this 2-core budget.
+option(SHIMMERCAL_LLD "Link with lld when available" ON)
+if(SHIMMERCAL_LLD)
+  include(CheckLinkerFlag)
+  check_linker_flag(CXX "-fuse-ld=lld" SHIMMERCAL_HAVE_LLD)
+  if(SHIMMERCAL_HAVE_LLD)
+    add_link_options(-fuse-ld=lld)
+  endif()
+endif()
+
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(fmt REQUIRED)

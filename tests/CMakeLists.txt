@@ -1,5 +1,13 @@
 include(GoogleTest)
 
+# Test and benchmark code is built without debug information unless asked: it is most of the
+# compile and link time (gtest and json instantiations), and a failure names its file and
+# line without it. The product's libraries they link keep theirs.
+option(SHIMMERCAL_TEST_DEBUG_INFO "Debug information in test and benchmark code" OFF)
+if(NOT SHIMMERCAL_TEST_DEBUG_INFO)
+  add_compile_options(-g0)
+endif()
+
 # Unit tests for core, api and the pure parts of the daemon (queues, hub, access rules,
 # config): fast, no sockets.
 file(GLOB UNIT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)

@@ -13,7 +13,7 @@ endforeach()
 if(TARGET server_load_bench)
   target_compile_definitions(server_load_bench PRIVATE
     SHIMMERCAL_BINARY_DIR="${PROJECT_BINARY_DIR}" SHIMMERCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  target_link_libraries(server_load_bench PRIVATE Threads::Threads)
+  target_link_libraries(server_load_bench PRIVATE shimmercal_test_rpc_client)
   add_dependencies(server_load_bench shimmercald)
 endif()
 
@@ -23,8 +23,7 @@ add_executable(daemon_load daemon_load.cpp)
 target_compile_definitions(daemon_load PRIVATE
   SHIMMERCAL_BINARY_DIR="${PROJECT_BINARY_DIR}" SHIMMERCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_definitions(daemon_load PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
-target_link_libraries(daemon_load PRIVATE Boost::headers nlohmann_json::nlohmann_json Threads::Threads GTest::gtest
-  shimmercal_warnings)
+target_link_libraries(daemon_load PRIVATE shimmercal_test_rpc_client GTest::gtest shimmercal_warnings)
 add_dependencies(daemon_load shimmercald shimmer-sim)
 
 if(TARGET history_bench)

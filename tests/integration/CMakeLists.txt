@@ -12,6 +12,12 @@ function(shimmercal_integration_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS integration)
 endfunction()
 
+# The HTTP and WebSocket test clients (rpc_client.hpp): their Beast code is compiled once here,
+# not in every test that uses them.
+add_library(shimmercal_test_rpc_client STATIC rpc_client.cpp)
+target_link_libraries(shimmercal_test_rpc_client PUBLIC Boost::headers nlohmann_json::nlohmann_json Threads::Threads
+  PRIVATE shimmercal_warnings)
+
 # Registered areas (one line each):
 
 # links: device links over ptys, loopback TCP and the host's Bluetooth stack; discovery against
@@ -34,8 +40,7 @@ add_dependencies(cli_tests shimmercal)
 shimmercal_integration_test(shimmer_sim_test SOURCES shimmer_sim_test.cpp LIBS nlohmann_json::nlohmann_json TIMEOUT 120)
 add_dependencies(shimmer_sim_test shimmer-sim)
 target_compile_definitions(shimmer_sim_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
-shimmercal_integration_test(server_test SOURCES server_test.cpp
-  LIBS Boost::headers nlohmann_json::nlohmann_json Threads::Threads TIMEOUT 120)
+shimmercal_integration_test(server_test SOURCES server_test.cpp LIBS shimmercal_test_rpc_client TIMEOUT 120)
 add_dependencies(server_test shimmercald)
 
 # devices: the device manager and its connections against the real shimmer-sim (pty and TCP).
@@ -51,17 +56,17 @@ target_compile_definitions(calibration_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_F
 
 
 # The real shimmercald with emulated devices (--simulate) and a separate shimmer-sim process.
-shimmercal_integration_test(daemon_devices_test SOURCES daemon_devices_test.cpp
-  LIBS Boost::headers nlohmann_json::nlohmann_json Threads::Threads TIMEOUT 120)
+shimmercal_integration_test(daemon_devices_test SOURCES daemon_devices_test.cpp LIBS shimmercal_test_rpc_client
+  TIMEOUT 120)
 add_dependencies(daemon_devices_test shimmercald shimmer-sim)
 target_compile_definitions(daemon_devices_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_FILE:shimmer-sim>")
 
 # history: history.* over HTTP with a history file seeded through the store.
 shimmercal_integration_test(history_test SOURCES history_test.cpp
-  LIBS shimmercal_storage SQLite::SQLite3 Boost::headers Threads::Threads TIMEOUT 120)
+  LIBS shimmercal_storage SQLite::SQLite3 shimmercal_test_rpc_client TIMEOUT 120)
 add_dependencies(history_test shimmercald shimmercal)
 
 # Guided calibration through the real shimmercald over HTTP (--simulate, emulator control port).
 shimmercal_integration_test(calibration_http_test SOURCES calibration_http_test.cpp
-  LIBS shimmercal_core Boost::headers nlohmann_json::nlohmann_json Threads::Threads TIMEOUT 240)
+  LIBS shimmercal_core shimmercal_test_rpc_client TIMEOUT 240)
 add_dependencies(calibration_http_test shimmercald)
