@@ -213,6 +213,10 @@ struct Daemon::Impl {
     io = std::make_unique<net::io_context>(config.io_threads);
     devices::ManagerOptions device_options;
     device_options.state_dir = config.state_dir;
+    // Reads of a streaming device on the batch grid: one paced read is one stream.data batch
+    // (DeviceSink cuts batches at the ends of chunks), so the pacing and the batching delay
+    // overlap instead of adding up, with one wake-up per batch for all devices.
+    device_options.connection.stream_read_interval = std::chrono::milliseconds(config.stream_batch_ms);
     device_manager = std::make_unique<devices::DeviceManager>(io->get_executor(), std::move(device_options));
     publisher = std::make_unique<DevicePublisher>(*device_manager, hub, streams,
                                                   std::chrono::milliseconds(config.stream_batch_ms));

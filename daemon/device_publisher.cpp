@@ -117,11 +117,19 @@ class DeviceSink final : public api::SampleSink {
       const bool wanted = hub_.has_subscribers(p.topic);
       if (!wanted) p.clear();
       else p.lost += b.lost_before;
+      // The samples of this chunk the topic takes (every factor-th, from its phase).
+      const std::size_t first = std::size_t((p.factor - p.phase) % p.factor);
+      const std::size_t chunk = first < b.size() ? (b.size() - 1 - first) / std::size_t(p.factor) + 1 : 0;
+      std::size_t left = chunk;
       for (std::size_t i = 0; i < b.size(); ++i) {
         // The phase runs on while nobody listens, so every subscriber of a rate gets the same samples.
         const bool take = p.phase == 0;
         p.phase = (p.phase + 1) % p.factor;
         if (!wanted || !take) continue;
+        // A chunk of more than a batch (a backlog): cut it into batches of the nominal size,
+        // leaving at least half a batch for the last one.
+        if (p.ticks.size() >= p.batch_samples && 2 * left >= p.batch_samples) flush(p);
+        --left;
         p.ticks.push_back(b.ticks[i]);
         for (std::size_t s = 0; s < n_sensors; ++s) {
           const Raw3& raw = b.at(i, s);
@@ -132,8 +140,12 @@ class DeviceSink final : public api::SampleSink {
             p.values.insert(p.values.end(), {round4(c[0]), round4(c[1]), round4(c[2])});
           }
         }
-        if (p.ticks.size() >= p.batch_samples) flush(p);
       }
+      // Batches end with a chunk: flushed once nearer the nominal size than another chunk
+      // like this one would take it (held samples >= nominal - chunk / 2). With reads paced
+      // on the batch interval, every paced read is one batch, delivered as soon as it is
+      // read; with one packet per read it is the nominal count.
+      if (wanted && !p.ticks.empty() && 2 * p.ticks.size() + chunk >= 2 * p.batch_samples) flush(p);
     }
   }
 

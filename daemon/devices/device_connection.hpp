@@ -42,6 +42,7 @@ struct ConnectionOptions {
   // One read then takes several packets instead of one, which saves most of the per-read
   // cost (syscalls, wake-ups) at 512 Hz; the pauses of all devices end on the same grid of
   // the steady clock, so one wake-up serves them all. It adds at most this much latency.
+  // shimmercald sets it to stream_batch_ms: one paced read is then one batch.
   std::chrono::milliseconds stream_read_interval{10};
 };
 

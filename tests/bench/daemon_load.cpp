@@ -5,6 +5,13 @@
 // receiving the frame that carries it, and drops (lost packets, coalesced batches).
 //
 //   daemon_load [--devices N] [--rate HZ] [--subscribers M] [--seconds S] [--batch-ms B]
+//               [--io-threads T] [--daemon PATH]
+//
+// --daemon runs another shimmercald binary (A/B comparisons of builds) with this program.
+//
+// CPU: the daemon's CLOCK_PROCESS_CPUTIME_ID over the window (all threads, exact), printed
+// with two cross-checks over the same window: utime + stime of /proc/<pid>/stat and the sum
+// of the threads' schedstat run times, with the threads that started or ended meanwhile.
 //
 // Latency: the emulator's `list` reports each device's 32768 Hz clock together with the
 // host's CLOCK_MONOTONIC at that value; a batch's t0 (device clock of its first sample)
@@ -17,6 +24,8 @@
 #include <atomic>
 #include <cinttypes>
 #include <cstdio>
+#include <ctime>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <mutex>
@@ -38,6 +47,7 @@ struct Options {
   double seconds = 10;
   int batch_ms = 25;
   int io_threads = 0;  // 0: the daemon's default
+  std::string daemon_binary;  // empty: this build's shimmercald
 };
 
 bool parse(int argc, char** argv, Options& o) {
@@ -51,13 +61,25 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--seconds") o.seconds = std::stod(v);
     else if (a == "--batch-ms") o.batch_ms = std::stoi(v);
     else if (a == "--io-threads") o.io_threads = std::stoi(v);
+    else if (a == "--daemon") o.daemon_binary = v;
     else return false;
   }
   return o.devices >= 1 && o.devices <= 64 && o.subscribers >= 1 && o.seconds > 0;
 }
 
-// utime + stime of a process in seconds.
+// The CPU time of a process in seconds: the kernel's precise run time of all its threads,
+// living and exited (its CLOCK_PROCESS_CPUTIME_ID, read from outside).
 double cpu_seconds(pid_t pid) {
+  clockid_t clock{};
+  timespec ts{};
+  if (::clock_getcpuclockid(pid, &clock) != 0 || ::clock_gettime(clock, &ts) != 0) return 0;
+  return double(ts.tv_sec) + double(ts.tv_nsec) / 1e9;
+}
+
+// The same two other ways, to check the figure: utime + stime of /proc/<pid>/stat (tick
+// samples the kernel scales to the precise total), and the run time of each living thread
+// (/proc/<pid>/task/<tid>/schedstat, nanoseconds), by thread id.
+double stat_cpu_seconds(pid_t pid) {
   std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
   std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   const auto close = text.rfind(')');
@@ -70,6 +92,17 @@ double cpu_seconds(pid_t pid) {
     if (i == 15) stime = std::stod(field);
   }
   return (utime + stime) / double(::sysconf(_SC_CLK_TCK));
+}
+
+std::map<std::string, double> thread_cpu_seconds(pid_t pid) {
+  std::map<std::string, double> out;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task", ec)) {
+    std::ifstream in(e.path() / "schedstat");
+    double ns = 0;
+    if (in >> ns) out[e.path().filename().string()] = ns / 1e9;
+  }
+  return out;
 }
 
 long rss_kib(pid_t pid) {
@@ -96,6 +129,12 @@ struct SubscriberTally {
   std::string error;
 };
 
+std::string fmt_percent(double v) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.1f", v);
+  return text;
+}
+
 double percentile(std::vector<double>& v, double p) {
   if (v.empty()) return 0;
   const std::size_t k = std::min(v.size() - 1, std::size_t(p * double(v.size() - 1) + 0.5));
@@ -108,7 +147,7 @@ double percentile(std::vector<double>& v, double p) {
 int main(int argc, char** argv) {
   Options o;
   if (!parse(argc, argv, o)) {
-    std::fprintf(stderr, "usage: daemon_load [--devices N] [--rate HZ] [--subscribers M] [--seconds S] [--batch-ms B] [--io-threads T]\n");
+    std::fprintf(stderr, "usage: daemon_load [--devices N] [--rate HZ] [--subscribers M] [--seconds S] [--batch-ms B] [--io-threads T] [--daemon PATH]\n");
     return 2;
   }
   SimProcess sim({"--devices", std::to_string(o.devices), "--profile", "shimmer3-ls016", "--tcp-base-port", "0",
@@ -128,6 +167,7 @@ int main(int argc, char** argv) {
                                        "--rate-limit-burst", "100000", "--send-queue-messages", "4096"};
   if (o.io_threads > 0) daemon_args.insert(daemon_args.end(), {"--io-threads", std::to_string(o.io_threads)});
   DaemonProcess daemon(daemon_args);
+  if (!o.daemon_binary.empty()) daemon.set_binary(o.daemon_binary);
   if (!daemon.start()) {
     std::fprintf(stderr, "shimmercald did not start:\n%s\n", daemon.log().c_str());
     return 1;
@@ -245,13 +285,15 @@ int main(int argc, char** argv) {
     return std::pair{total, lost};
   };
   const auto [packets0, lost0] = packets();
-  const double cpu0 = cpu_seconds(daemon.pid());
+  const double cpu0 = cpu_seconds(daemon.pid()), stat0 = stat_cpu_seconds(daemon.pid());
+  const auto threads0 = thread_cpu_seconds(daemon.pid());
   const auto t0 = std::chrono::steady_clock::now();
   measuring = true;
   std::this_thread::sleep_for(std::chrono::duration<double>(o.seconds));
   measuring = false;
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  const double cpu1 = cpu_seconds(daemon.pid());
+  const double cpu1 = cpu_seconds(daemon.pid()), stat1 = stat_cpu_seconds(daemon.pid());
+  const auto threads1 = thread_cpu_seconds(daemon.pid());
   const long rss = rss_kib(daemon.pid());
   // The counters reach snapshots from the housekeeping tick: the packet rate is taken over
   // a window long enough for that not to matter.
@@ -277,6 +319,23 @@ int main(int argc, char** argv) {
   std::printf("  packets decoded   %.0f /s (nominal %.0f /s)\n", double(packets1 - packets0) / wall,
               o.devices * o.rate_hz);
   std::printf("  daemon CPU        %.1f %% of one core\n", 100.0 * (cpu1 - cpu0) / wall);
+  {
+    double threads_sum = 0;
+    std::string per_thread;
+    int started = 0, ended = 0;
+    for (const auto& [tid, s1] : threads1) {
+      const auto before = threads0.find(tid);
+      if (before == threads0.end()) {
+        ++started;
+        continue;
+      }
+      threads_sum += s1 - before->second;
+      per_thread += (per_thread.empty() ? "" : " + ") + fmt_percent(100.0 * (s1 - before->second) / wall);
+    }
+    for (const auto& [tid, s0] : threads0) ended += threads1.count(tid) ? 0 : 1;
+    std::printf("    cross-checks    /proc stat %.1f %%, threads' schedstat %.1f %% (%s; %d started, %d ended)\n",
+                100.0 * (stat1 - stat0) / wall, 100.0 * threads_sum / wall, per_thread.c_str(), started, ended);
+  }
   std::printf("  daemon RSS        %.1f MiB\n", double(rss) / 1024.0);
   std::printf("  notifications     %.0f /s received, %.0f samples/s\n", double(batches) / wall, double(samples) / wall);
   std::printf("  latency (oldest sample of a batch, emulator write -> client receive)  p50 %.1f ms  p99 %.1f ms  max %.1f ms\n",

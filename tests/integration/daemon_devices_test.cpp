@@ -6,8 +6,10 @@
 // errors of bad requests, with the daemon still serving after each test.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <map>
 #include <thread>
 
 #include "control_client.hpp"
@@ -17,6 +19,27 @@
 
 namespace shimmercal::testing {
 namespace {
+
+// The daemon's default stream_batch_ms; it paces a streaming device's reads on the same interval.
+constexpr double kBatchMs = 25;
+constexpr double kReadIntervalMs = 25;
+
+// An emulated device's clock (32768 Hz ticks) at a CLOCK_MONOTONIC time, from the emulator's `list`.
+struct DeviceClock {
+  uint64_t ticks = 0;
+  int64_t steady_ns = 0;
+};
+
+int64_t steady_now_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
 
 // What one subscriber saw of a stream.
 struct StreamTally {
@@ -30,7 +53,10 @@ struct StreamTally {
   // Batches replaced by newer ones for a client that read too slowly (the server's
   // latest-wins policy for live data; seq shows the gap). Not a loss of device data.
   std::size_t coalesced = 0;
+  std::size_t seq_not_increasing = 0;
   uint64_t lost = 0;
+  std::vector<double> batch_ms;           // samples / rate of each batch but the first
+  std::vector<double> newest_latency_ms;  // emulator writing a batch's newest sample -> receipt
   std::size_t columns = 0;
   std::vector<std::string> units;
   std::string error;
@@ -98,8 +124,10 @@ class Devices : public ::testing::Test {
   static json error_of(const json& response) { return response.value("error", json()); }
 
   // Subscribes on its own connection and reads `seconds` of the stream.
+  // With `clock`, also the latency of each batch's newest sample.
   static StreamTally watch(const std::string& device, double seconds, const std::string& kind = "raw",
-                           std::optional<double> display_rate_hz = std::nullopt) {
+                           std::optional<double> display_rate_hz = std::nullopt,
+                           std::optional<DeviceClock> clock = std::nullopt) {
     StreamTally t;
     t.device = device;
     WsClient ws;
@@ -119,13 +147,25 @@ class Devices : public ::testing::Test {
     uint64_t last_seq = 0;
     const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
     std::vector<json> pending = std::move(ws.notifications);
+    std::optional<int64_t> received_ns;  // of the frame in `pending` (none for those read with the reply)
     while (true) {
       for (const auto& n : pending) {
         const json& r = n["params"]["result"];
         const double t0 = r["t0"].get<double>();
         const std::size_t count = r["samples"].size();
         const uint64_t seq = r["seq"].get<uint64_t>();
-        if (last_seq != 0 && seq != last_seq + 1) t.coalesced += seq - last_seq - 1;
+        if (last_seq != 0 && seq <= last_seq) ++t.seq_not_increasing;
+        if (t.batches > 0) t.batch_ms.push_back(1000.0 * double(count) / t.rate_hz);
+        if (clock && received_ns && count > 0) {
+          // Device ticks modulo 2^24 (LogAndStream's 3-byte timestamps), as the connection's
+          // unwrapping may differ from the emulator's clock by whole wraps.
+          const auto newest = uint64_t(std::llround((t0 + double(count - 1) / t.rate_hz) * 32768.0));
+          int64_t delta = int64_t((newest - clock->ticks) & 0xFFFFFF);
+          if (delta >= (1 << 23)) delta -= (1 << 24);
+          const int64_t written_ns = clock->steady_ns + delta * 1'000'000'000 / 32768;
+          t.newest_latency_ms.push_back(double(*received_ns - written_ns) / 1e6);
+        }
+        if (last_seq != 0 && seq > last_seq + 1) t.coalesced += seq - last_seq - 1;
         else if (expected_t0 && std::fabs(t0 - *expected_t0) > 0.5 / t.rate_hz) ++t.discontinuities;
         last_seq = seq;
         expected_t0 = t0 + double(count) / t.rate_hz;
@@ -143,6 +183,7 @@ class Devices : public ::testing::Test {
         t.error = "connection ended";
         break;
       }
+      received_ns = steady_now_ns();
       pending.push_back(json::parse(f.text));
     }
     ws.close();
@@ -317,11 +358,28 @@ TEST_F(Devices, NineDevicesStreamWithoutLossEachWithItsOwnSubscriber) {
     ASSERT_TRUE(r.contains("result")) << r.dump();
     EXPECT_EQ(r["result"]["state"], "streaming");
   }
+  // The in-process emulator's device clocks, for the latency of the batches.
+  std::map<std::string, DeviceClock> clocks;
+  {
+    ControlClient control(control_port_);
+    const json list = control.command("list");
+    ASSERT_TRUE(list.is_object() && list["devices"].is_array()) << list.dump();
+    for (const auto& d : list["devices"]) {
+      // LogAndStream timestamps are the device clock (BtStream's count from the stream's start).
+      if (d.value("firmware", "").find("LogAndStream") == std::string::npos) continue;
+      clocks["sim-" + std::to_string(d["device"].get<int>() + 1)] =
+          DeviceClock{d["clock_ticks"].get<uint64_t>(), d["clock_steady_ns"].get<int64_t>()};
+    }
+  }
   constexpr double kSeconds = 10;
   std::vector<StreamTally> tallies(plan.size());
   std::vector<std::thread> threads;
-  for (std::size_t i = 0; i < plan.size(); ++i)
-    threads.emplace_back([&, i] { tallies[i] = watch(plan[i].first, kSeconds, i % 2 ? "calibrated" : "raw"); });
+  for (std::size_t i = 0; i < plan.size(); ++i) {
+    const auto c = clocks.find(plan[i].first);
+    const auto clock = c == clocks.end() ? std::nullopt : std::optional<DeviceClock>(c->second);
+    threads.emplace_back(
+        [&, i, clock] { tallies[i] = watch(plan[i].first, kSeconds, i % 2 ? "calibrated" : "raw", std::nullopt, clock); });
+  }
   for (auto& t : threads) t.join();
   for (std::size_t i = 0; i < plan.size(); ++i) {
     const auto& t = tallies[i];
@@ -336,6 +394,21 @@ TEST_F(Devices, NineDevicesStreamWithoutLossEachWithItsOwnSubscriber) {
     // 20..100 ms per notification.
     if (t.batches > 0) {
       EXPECT_LE(double(t.samples) / double(t.batches), std::max(1.0, rate * 0.1)) << t.device;
+    }
+    // Batches end with a paced read: none longer than stream_batch_ms + one read interval,
+    // typically within half an interval of stream_batch_ms; seq only increases.
+    EXPECT_EQ(t.seq_not_increasing, 0u) << t.device;
+    for (const double ms : t.batch_ms) ASSERT_LE(ms, kBatchMs + kReadIntervalMs + 1e-9) << t.device;
+    if (!t.batch_ms.empty()) {
+      EXPECT_NEAR(median(t.batch_ms), kBatchMs, kReadIntervalMs / 2) << t.device;
+    }
+    // Not late: a batch goes out with the read that completes it, so its newest sample is
+    // typically a few ms old; a batch held back for one more read would be a read interval
+    // older. From 256 Hz: the parser holds each packet until the next one begins (a period),
+    // which at low rates is the next read.
+    if (clocks.count(t.device) && rate >= 256) {
+      ASSERT_FALSE(t.newest_latency_ms.empty()) << t.device;
+      EXPECT_LT(median(t.newest_latency_ms), kReadIntervalMs) << t.device;
     }
     EXPECT_EQ(t.columns % 3, 0u);
     if (i % 2 == 1 && !t.units.empty()) {

@@ -74,6 +74,9 @@ class DaemonProcess {
   DaemonProcess(const DaemonProcess&) = delete;
   DaemonProcess& operator=(const DaemonProcess&) = delete;
 
+  // Another shimmercald to run (an A/B comparison of builds); the build's own by default.
+  void set_binary(std::filesystem::path binary) { binary_ = std::move(binary); }
+
   // Spawns and waits until /healthz answers (or the process exits). False on failure,
   // with the log available through log().
   bool start(std::chrono::milliseconds timeout = std::chrono::seconds(15)) {
@@ -88,7 +91,7 @@ class DaemonProcess {
 
   // Spawns without waiting (for processes expected to fail at start-up).
   void spawn() {
-    std::vector<std::string> argv = {daemon_binary().string()};
+    std::vector<std::string> argv = {binary_.empty() ? daemon_binary().string() : binary_.string()};
     if (listen_) {
       argv.push_back("--listen");
       argv.push_back("127.0.0.1:" + std::to_string(port_));
@@ -182,6 +185,7 @@ class DaemonProcess {
   }
 
   std::filesystem::path dir_;
+  std::filesystem::path binary_;
   std::vector<std::string> args_;
   std::map<std::string, std::string> env_;
   bool listen_;

@@ -25,7 +25,8 @@ TEST(StreamDataText, NumbersAreWrittenAsNlohmannWritesThem) {
   const double tiny = std::numeric_limits<double>::denorm_min();
   for (const double v : {0.0, -0.0, 1.0, -1.0, 512.0, 0.5, 0.1, 0.0001, -0.0001, 0.00012, 9.9e-5, 1e-5, 1e-300, tiny,
                          123456789012345.0, 999999999999999.9, 1e15, 1e16, 1.5e300, 32767.0, -32768.0, 9.8012, -0.0012,
-                         1.0 / 3.0, 2.0 / 3.0, 1e-4 * 3, 0.30000000000000004}) {
+                         1.0 / 3.0, 2.0 / 3.0, 1e-4 * 3, 0.30000000000000004, 1000.0, -65535.0, 1e14, -1e14,
+                         99999999999999.0, -999999999999999.0, 4503599627370496.0, 1e15 - 1, -(1e15 - 1), 2.5e15}) {
     EXPECT_EQ(written(v), api::to_text(json(v))) << v;
   }
   // NaN and infinities as nlohmann writes them (null), although none should reach here.
