@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include <array>
+#include <charconv>
 #include <cmath>
 
 namespace shimmercal::api {
@@ -163,6 +164,14 @@ void append_json_number(std::string& out, double value) {
     return;
   }
   std::array<char, 64> text;
+  // Raw counts are whole numbers: nlohmann writes an integral double below 1e15 as its digits
+  // and ".0", which std::to_chars on the integer gives several times faster (-0.0 excepted).
+  if (std::abs(value) < 1e15 && value == std::trunc(value) && !(value == 0 && std::signbit(value))) {
+    const auto r = std::to_chars(text.data(), text.data() + text.size(), static_cast<int64_t>(value));
+    out.append(text.data(), static_cast<std::size_t>(r.ptr - text.data()));
+    out += ".0";
+    return;
+  }
   char* end = nlohmann::detail::to_chars(text.data(), text.data() + text.size(), value);
   out.append(text.data(), static_cast<std::size_t>(end - text.data()));
 }
