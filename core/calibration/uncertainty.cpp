@@ -66,7 +66,10 @@ PredictedVectorErrors predict_vector_errors(const CalibrationParameters& p, cons
   for (const Vec3& d : unit_directions) {
     const Vec3 x = d * magnitude;
     const Eigen::Matrix<double, 3, 15> j = calibrated_value_jacobian(p, x);
-    const Mat3 cc = j * cov * j.transpose();  // covariance of δc
+    // Covariance of δc. lazyProduct: at these small fixed sizes Eigen's blocked GEMM path
+    // costs several times the plain coefficient loops.
+    const Eigen::Matrix<double, 3, 15> jc = j.lazyProduct(cov);
+    const Mat3 cc = jc.lazyProduct(j.transpose());
     const double radial = d.dot(cc * d);
     norm_sq += radial / (magnitude * magnitude);
     dir_sq += std::max(0.0, cc.trace() - radial) / (magnitude * magnitude);

@@ -460,8 +460,10 @@ struct EmulatorHost::Impl {
       std::istream is(&stdin_buf);
       std::string line;
       std::getline(is, line);
-      execute(line, [](std::string r) { std::cout << r << '\n' << std::flush; });
-      read_stdin();
+      execute(line, [this](std::string r) {
+        std::cout << r << '\n' << std::flush;
+        read_stdin();  // in order, as on the control port
+      });
     });
   }
 
@@ -479,27 +481,29 @@ struct EmulatorHost::Impl {
       std::istream is(&c->in);
       std::string line;
       std::getline(is, line);
-      std::weak_ptr<ControlClient> weak = c;
-      execute(line, [this, weak](std::string r) {
-        if (auto cc = weak.lock()) send_control(cc, std::move(r));
+      // The next command is read once this one has replied (a wait-idle replies when the
+      // motion ends), so replies come in the order of the commands. The reply holds the
+      // session until then.
+      execute(line, [this, c](std::string r) {
+        send_control(c, std::move(r));
+        read_control(c);
       });
-      read_control(c);
     });
   }
 
   void send_control(const std::shared_ptr<ControlClient>& c, std::string line) {
     c->out.push_back(std::move(line) + "\n");
-    if (c->writing) return;
+    if (!c->writing) write_control(c);
+  }
+
+  // Writes the queue's front, then the rest in order, one write at a time.
+  void write_control(const std::shared_ptr<ControlClient>& c) {
     c->writing = true;
     asio::async_write(c->socket, asio::buffer(c->out.front()), [this, c](boost::system::error_code ec, std::size_t) {
       c->writing = false;
       if (stopped || ec) return;
       c->out.pop_front();
-      if (!c->out.empty()) {
-        std::string next = std::move(c->out.front());
-        c->out.pop_front();
-        send_control(c, std::move(next));
-      }
+      if (!c->out.empty()) write_control(c);
     });
   }
 
@@ -545,7 +549,9 @@ Result<std::unique_ptr<EmulatorHost>> EmulatorHost::create(asio::io_context& io,
   }
   if (impl->opt.control_port) {
     boost::system::error_code ec;
-    auto acc = std::make_unique<tcp::acceptor>(io);
+    // On the host's strand like everything else (the accepted sockets inherit it): a control
+    // session on the bare io_context raced the strand's wait-idle replies on its send queue.
+    auto acc = std::make_unique<tcp::acceptor>(impl->io);
     const tcp::endpoint ep(asio::ip::make_address("127.0.0.1"), *impl->opt.control_port);
     acc->open(ep.protocol(), ec);
     if (!ec) acc->set_option(tcp::acceptor::reuse_address(true), ec);

@@ -13,6 +13,7 @@
 #include <termios.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -259,8 +260,28 @@ TEST(ShimmerSim, FastModeStreamsFasterThanRealTime) {
   const json l = json::parse(reply.substr(0, reply.find('\n')));
   EXPECT_TRUE(l["devices"][0]["streaming"].get<bool>());
   EXPECT_EQ(l["devices"][0]["link"], "tcp");
-  ::close(control);
+  // Commands sent in one go (a reply queued behind another, a wait-idle answered later by
+  // the motion's end): one reply line per command, in order, each a whole JSON object. The
+  // stream is closed first: a fast device whose reader stops reading stops its clock too.
   ::close(tcp);
+  const std::string batch = "face 0 x+ 0 0.2\nwait-idle 0\nlist\nhelp\nface 0 z+ 0 0.1\nwait-idle 0\nlist\n";
+  ASSERT_EQ(::write(control, batch.data(), batch.size()), ssize_t(batch.size()));
+  reply.erase(0, reply.find('\n') + 1);
+  for (const auto end = Clock::now() + std::chrono::milliseconds(kTimeoutMs);
+       std::count(reply.begin(), reply.end(), '\n') < 7 && Clock::now() < end;) {
+    const Bytes b = read_for(control, 100);
+    reply.append(b.begin(), b.end());
+  }
+  std::vector<json> replies;
+  for (std::size_t at = 0, nl; (nl = reply.find('\n', at)) != std::string::npos; at = nl + 1)
+    replies.push_back(json::parse(reply.substr(at, nl - at), nullptr, false));
+  ASSERT_EQ(replies.size(), 7u) << reply;
+  for (const auto& r : replies) EXPECT_TRUE(r.is_object() && r.value("ok", false)) << reply;
+  EXPECT_TRUE(replies[1].value("idle", false)) << reply;
+  EXPECT_TRUE(replies[2].contains("devices")) << reply;
+  EXPECT_TRUE(replies[3].contains("help")) << reply;
+  EXPECT_TRUE(replies[5].value("idle", false)) << reply;
+  ::close(control);
   EXPECT_TRUE(sim.command("quit")["ok"].get<bool>());
   EXPECT_EQ(sim.wait_exit(kTimeoutMs), 0);
 }
