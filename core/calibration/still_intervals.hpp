@@ -61,6 +61,9 @@ class StillnessDetector {
   State state() const { return state_; }
   bool still() const { return state_ == State::Still; }
   bool window_quiet() const { return quiet_; }
+  // True once a full window has been judged. Before, a detector with a given noise (or a
+  // prior) reads Moving only because it has not seen enough yet, not because it saw motion.
+  bool judged() const { return window_complete_ && state_ != State::Learning; }
   double ratio() const { return ratio_; }                  // test statistic of the last window
   std::size_t window_samples() const { return window_.size(); }
   double window_begin_s() const { return window_.empty() ? 0.0 : window_.front().t_s; }

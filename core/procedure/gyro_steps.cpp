@@ -103,7 +103,10 @@ class TurnStep final : public StepRunner {
   StepOutcome feed(const ImuSample& s, const StepContext& ctx) override {
     if (!t_begin_s_) t_begin_s_ = s.t_s;
     if (!s.of(SensorKind::Gyro)) return not_streaming(SensorKind::Gyro, step_);
-    const State state = ctx.stillness ? ctx.stillness->state() : State::Learning;
+    // A detector that has not judged a full window yet (a run that has just started) says
+    // nothing: taken for motion, it would count as the turn's start and discard the still
+    // time before the turn, whose gyroscope offset the angle needs.
+    const State state = ctx.stillness && ctx.stillness->judged() ? ctx.stillness->state() : State::Learning;
     take(s, state, ctx);
     if (ctx.options.auto_end && gain_ && turned_ && state == State::Still &&
         rotation().norm() >= ctx.options.turn_auto_end_deg && after_.duration_s() >= ctx.options.turn_end_still_s)

@@ -57,11 +57,15 @@ struct ProcedureOptions {
   double pose_still_s = 1.5;
   double pose_turn_deg = 30.0;
   // Magnetometer rotation: ends by itself after min_rotation_s once coverage_target_pct of the
-  // sphere is covered and the field came within pole_gap_target_deg of every case axis;
-  // refused below coverage_minimum_pct (a yaw-only rotation covers 10-15 %).
+  // sphere is covered and the field came within pole_gap_target_deg of both directions of
+  // every case axis; refused below coverage_minimum_pct (a yaw-only rotation covers 10-15 %).
+  // The pole gaps are what the Shimmer method needs: its extremes fall short of an axis the
+  // field missed by g by (1 - cos g) of the half range, 13 % at 30 deg, 2 % at 12 deg, so at
+  // 12 deg an auto-ended rotation is as good for it as a full two-minute tumble
+  // (MagSphereProcedure.WhatEndsByItselfIsGoodForBothMethods).
   double min_rotation_s = 10.0;
   double coverage_target_pct = 70.0;
-  double pole_gap_target_deg = 30.0;
+  double pole_gap_target_deg = 12.0;
   double coverage_minimum_pct = 20.0;
   double refit_interval_s = 0.5;  // live sphere fit and coverage update, device time
   // Progress events at most this often (device time), and whenever the message or the

@@ -24,6 +24,11 @@ constexpr double kDipAccelTolerance = 0.05;    // |a| within 5 % of its median: 
 // Auto-end needs every axis explored this far (the Shimmer solver refuses below
 // kMinSpanRatio; the margin covers readings it leaves out that the step keeps).
 constexpr double kAutoEndSpanRatio = calibration::kMinSpanRatio * 1.2;
+// A rotation through the sphere takes every axis through +-|B|, and the geomagnetic field is
+// 0.22 Ga or more everywhere: an axis whose half range stays below this (datasheet gain) was
+// hardly turned through, however the map looks (a sphere fitted to the noise of a device at
+// rest "covers" the whole sphere).
+constexpr double kMinFieldSpanGauss = 0.15;
 
 double median(std::vector<double> v) {
   auto mid = v.begin() + std::ptrdiff_t(v.size() / 2);
@@ -90,6 +95,8 @@ class SphereStep final : public StepRunner {
       st.message = "magnetometer readings overflow: increase the magnetometer range";
     } else if (!coverage_) {
       st.message = "turn the device slowly through every orientation";
+    } else if (!field_explored()) {
+      st.message = "turn the device: the magnetometer readings have hardly changed yet";
     } else if (coverage_->covered_pct() >= o.coverage_target_pct && missing_.empty() &&
                spans().ratio() < kAutoEndSpanRatio) {
       st.message = fmt::format("keep turning: the {} axis has hardly been turned through", "xyz"[spans().weakest]);
@@ -145,7 +152,14 @@ class SphereStep final : public StepRunner {
   bool target_met(const StepContext& ctx) const {
     const auto& o = ctx.options;
     return coverage_ && t_s_ - *t_begin_s_ >= o.min_rotation_s && coverage_->covered_pct() >= o.coverage_target_pct &&
-           missing_.empty() && spans().ratio() >= kAutoEndSpanRatio;
+           missing_.empty() && spans().ratio() >= kAutoEndSpanRatio && field_explored();
+  }
+
+  // Every axis turned through a good part of the field (datasheet gain; without a datasheet
+  // the units are unknown and the relative spans alone judge).
+  bool field_explored() const {
+    const auto e = spans();
+    return !datasheet_known_ || e.span[e.weakest] >= kMinFieldSpanGauss;
   }
 
   calibration::ExploredSpans spans() const {
@@ -175,6 +189,13 @@ class SphereStep final : public StepRunner {
                                     kMinReadings),
                         "turn the device for 30 s or more before ending the step");
     }
+    if (const auto e = spans(); datasheet_known_ && e.span[e.largest] < kMinFieldSpanGauss)
+      return make_error(codes::kPoorCoverage,
+                        fmt::format("the magnetometer readings hardly changed during rotate-xyz (at most {:.2f} Ga on "
+                                    "any axis, the Earth's field is 0.22 Ga or more): the device did not turn",
+                                    e.span[e.largest]),
+                        "begin rotate-xyz again and turn the device through every orientation, upside down and on "
+                        "each side, slowly, for 30 s or more");
     if (!coverage_)
       return make_error(codes::kPoorCoverage,
                         "the magnetometer readings do not span a sphere (the device hardly turned)",

@@ -330,7 +330,7 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
     const auto* detector = run.procedure->stillness();
     if (!detector) return;
     const bool still = detector->still();
-    if (detector->state() == calibration::StillnessDetector::State::Moving) run.last_moved_s = t_s;
+    if (detector->judged() && detector->state() == calibration::StillnessDetector::State::Moving) run.last_moved_s = t_s;
     if (still && !run.still) run.still_since_s = t_s;
     run.still = still;
   }

@@ -24,6 +24,7 @@
 #include "core/sim/metrics.hpp"
 #include "daemon/calibration/calibration_manager.hpp"
 #include "daemon/devices/device_manager.hpp"
+#include "calibration_script.hpp"
 #include "sim_process.hpp"
 
 namespace {
@@ -103,11 +104,6 @@ struct Harness {
     manager->load();
     shimmercal::calibrations::CalibrationOptions co;
     co.state_dir = state_dir.string();
-    // The magnetometer rotation is ended by endStep after the whole tumble, not by itself:
-    // the auto-end rule (coverage, pole gaps and axis spans judged on a live sphere fit)
-    // sometimes ends a tumble on data the Shimmer method gets 26 % wrong (an open finding;
-    // the unit tests cover auto-ending).
-    co.procedure.coverage_target_pct = 101.0;
     calibration = std::make_unique<shimmercal::calibrations::CalibrationManager>(
         io.get_executor(), *manager, co,
         [this](std::string_view, json event) {
@@ -164,81 +160,10 @@ struct Harness {
     return r.contains("error") ? r["error"]["data"].value("code", "") : std::string("none");
   }
 
-  // A static step after moving the device there (the step waits until it is still).
-  json face(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor, const std::string& f) {
-    move(c, dev, sensor, "face " + std::to_string(dev) + " " + f);
-    return call(c, "calibration.beginStep", {{"device", ids[dev]}, {"sensor", sensor}, {"step", f}});
-  }
-  static bool same_attitude(const json& truth_a, const json& truth_b) {
-    const auto a = truth_a["worldFromCase"].get<std::vector<std::vector<double>>>();
-    const auto b = truth_b["worldFromCase"].get<std::vector<std::vector<double>>>();
-    double d = 0;
-    for (std::size_t i = 0; i < 3; ++i)
-      for (std::size_t j = 0; j < 3; ++j) d = std::max(d, std::abs(a[i][j] - b[i][j]));
-    return d < 1e-6;
-  }
-  // Commands a motion and waits until the run has seen it end: with --fast pacing the emulator
-  // runs ahead of the daemon by what the pty buffers hold, and its clock has another origin
-  // than the stream's timestamps, so the test watches the run's own stillness detector
-  // (status.motion, device time). A command that does not move the device (the face it is
-  // already on) returns at once.
-  void move(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor,
-            const std::string& command) {
-    const json truth0 = sim.control("truth " + std::to_string(dev));
-    const double t0 = begin_motion(c, dev, sensor, command);
-    sim.control("wait-idle " + std::to_string(dev));
-    if (same_attitude(truth0, sim.control("truth " + std::to_string(dev)))) return;
-    await_motion(c, dev, sensor, t0, true, command);
-  }
-  // Sends a motion command once the run sees the device still (a run that has just started
-  // has no samples and a detector still learning; motion it saw before does not count), and
-  // returns the run's device time then.
-  double begin_motion(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor,
-                      const std::string& command) {
-    json s;
-    const auto deadline = std::chrono::steady_clock::now() + 30s;
-    do {
-      s = ok(c, "calibration.status", {{"device", ids[dev]}, {"sensor", sensor}});
-      if (s["motion"].value("still", false)) break;
-      std::this_thread::sleep_for(20ms);
-    } while (std::chrono::steady_clock::now() < deadline);
-    EXPECT_TRUE(s["motion"].value("still", false)) << "the device was not still before '" << command << "'";
-    sim.control(command);
-    return s.value("device_time_s", 0.0);
-  }
-  // Waits until the run saw the device move after device time t0, and with `ended` until the
-  // emulator is idle and the run has seen the device still again for kStillAfterS (a moment
-  // of stillness in the middle of a tumble is not its end).
-  void await_motion(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor, double t0,
-                    bool ended, const std::string& what) {
-    static constexpr double kStillAfterS = 1.5;
-    if (ended) sim.control("wait-idle " + std::to_string(dev));
-    json s;
-    const auto deadline = std::chrono::steady_clock::now() + 90s;
-    while (std::chrono::steady_clock::now() < deadline) {
-      s = ok(c, "calibration.status", {{"device", ids[dev]}, {"sensor", sensor}});
-      const json& m = s["motion"];
-      const bool moved = m.contains("last_moved_s") && m["last_moved_s"].get<double>() > t0;
-      const bool settled = m["still"].get<bool>() && m.contains("still_since_s") &&
-                           s["device_time_s"].get<double>() - m["still_since_s"].get<double>() >= kStillAfterS;
-      if (moved && (!ended || settled)) return;
-      std::this_thread::sleep_for(20ms);
-    }
-    ADD_FAILURE() << "the run did not see '" << what << "' " << (ended ? "end" : "start") << " within 90 s: "
-                  << s.dump().substr(0, 300) << " motion " << s["motion"].dump();
-  }
-  // Waits (at most `bound`, then fails unless the bound was given) until no step is in progress.
-  json settle(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor,
-              std::optional<std::chrono::seconds> bound = std::nullopt) {
-    json s;
-    const auto deadline = std::chrono::steady_clock::now() + bound.value_or(30s);
-    while (std::chrono::steady_clock::now() < deadline) {
-      s = ok(c, "calibration.status", {{"device", ids[dev]}, {"sensor", sensor}});
-      if (!s.contains("active_step")) return s;
-      std::this_thread::sleep_for(50ms);
-    }
-    if (!bound) ADD_FAILURE() << "step still in progress: " << s.dump().substr(0, 400);
-    return s;
+  // The calibration script of device `dev` (calibration_script.hpp) for `client`.
+  shimmercal::testing::CalibrationScript script(const std::shared_ptr<TestClient>& client, std::size_t dev) {
+    return {[this, client](const std::string& method, const json& params) { return call(client, method, params); },
+            [this](const std::string& line) { return sim.control(line); }, ids[dev], int(dev)};
   }
   // The runs' step events so far, for failure messages: "gyro stepFailed rotate-x deviceMoved; ...".
   std::string trail() {
@@ -253,40 +178,6 @@ struct Harness {
       out += "; ";
     }
     return out;
-  }
-  std::string last_completed(const json& status) const {
-    const auto& c = status["completed_steps"];
-    return c.empty() ? std::string() : c.back()["step"].get<std::string>();
-  }
-
-  void accel_faces(const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor) {
-    for (const char* f : {"x+", "x-", "y+", "y-", "z+", "z-"}) {
-      const json r = face(c, dev, sensor, f);
-      ASSERT_TRUE(r.contains("result")) << f << ": " << r.dump().substr(0, 600);
-      EXPECT_TRUE(r["result"]["completed"].get<bool>());
-    }
-  }
-  void gyro_steps(const std::shared_ptr<TestClient>& c, std::size_t dev) {
-    move(c, dev, "gyro", "face " + std::to_string(dev) + " z+");
-    const json still = call(c, "calibration.beginStep", {{"device", ids[dev]}, {"sensor", "gyro"}, {"step", "stationary"}});
-    ASSERT_TRUE(still.contains("result")) << still.dump().substr(0, 400);
-    for (const char* axis : {"x", "y", "z"}) {
-      const std::string step = std::string("rotate-") + axis;
-      ok(c, "calibration.beginStep", {{"device", ids[dev]}, {"sensor", "gyro"}, {"step", step}});
-      sim.control("turn " + std::to_string(dev) + " " + axis + " 360 4");
-      // Ends by itself once still again after the turn.
-      EXPECT_EQ(last_completed(settle(c, dev, "gyro")), step);
-    }
-  }
-  void mag_steps(const std::shared_ptr<TestClient>& c, std::size_t dev) {
-    ok(c, "calibration.beginStep", {{"device", ids[dev]}, {"sensor", "mag"}, {"step", "rotate-xyz"}});
-    // Ended by command once the run has seen the whole tumble (see the harness options).
-    const double t0 = begin_motion(c, dev, "mag", "tumble " + std::to_string(dev) + " 60");
-    await_motion(c, dev, "mag", t0, true, "tumble");
-    const json ended = call(c, "calibration.endStep", {{"device", ids[dev]}, {"sensor", "mag"}, {"step", "rotate-xyz"}});
-    EXPECT_TRUE(ended.contains("result")) << ended.dump().substr(0, 600);
-    const json s = ok(c, "calibration.status", {{"device", ids[dev]}, {"sensor", "mag"}});
-    EXPECT_EQ(last_completed(s), "rotate-xyz") << trail();
   }
 
   boost::asio::io_context io;
@@ -307,74 +198,25 @@ struct Harness {
   std::vector<json> events;
 };
 
-CalibrationParameters truth_of(const json& truth, const std::string& sensor, int range_code) {
-  for (const auto& r : truth["sensors"][sensor]["ranges"]) {
-    if (r["code"].get<int>() != range_code) continue;
-    auto p = shimmercal::formats::parameters_from_json(
-        {{"offset", r["offset"]}, {"sensitivity", r["sensitivity"]}, {"alignment", r["alignment"]}});
-    if (p) return *p;
-  }
-  ADD_FAILURE() << "no truth for " << sensor << " code " << range_code;
-  return {};
-}
-
-CalibrationParameters solved(const json& result) {
-  auto p = shimmercal::formats::parameters_from_json(result["solution"]["parameters"]);
-  EXPECT_TRUE(p) << result.dump().substr(0, 400);
-  return p ? *p : CalibrationParameters{};
-}
-
-struct Accuracy {
-  // accelerometer and magnetometer: |v| RMS %; gyroscope: scale RMS %; -1: not solved
-  double shimmer = -1, best = -1;
-  std::string best_error;  // the best method's error code when it refused
-};
-
-// Solves with the Shimmer method (which must succeed), then with best (which may refuse; the
-// error is kept), and measures both against the truth.
-Accuracy solve_both(Harness& h, const std::shared_ptr<TestClient>& c, std::size_t dev, const std::string& sensor) {
-  const json truth = h.sim.control("truth " + std::to_string(dev));
-  Accuracy a;
-  shimmercal::sim::Rng rng(7);
-  for (const std::string method : {"shimmer", "best"}) {
-    const json response = h.call(c, "calibration.solve", {{"device", h.ids[dev]}, {"sensor", sensor}, {"method", method}});
-    if (!response.contains("result")) {
-      EXPECT_NE(method, "shimmer") << sensor << ": " << response.dump().substr(0, 600);
-      a.best_error = Harness::error_code(response) + ": " + response["error"].value("message", "");
-      continue;
-    }
-    const json& r = response["result"];
-    EXPECT_EQ(r["solution"].dump().find("null"), std::string::npos) << r["solution"].dump();
-    const auto est = solved(r);
-    const auto tru = truth_of(truth, sensor, r["range_code"].get<int>());
-    double err = 0;
-    if (sensor == "gyro") {
-      err = sim::gyro_errors(est, tru, 200, rng).scale_rms_pct;
-    } else {
-      const bool local = r["solution"]["output_unit"] == "local";
-      err = sim::vector_errors(est, tru, 1.0, 200, rng, local).norm_pct.rms;
-    }
-    (method == "shimmer" ? a.shimmer : a.best) = err;
-  }
-  return a;
-}
+using shimmercal::testing::Accuracy;
+using shimmercal::testing::CalibrationScript;
 
 // Every sensor of a Shimmer3, the Shimmer method then best; the accuracies per sensor.
 std::map<std::string, Accuracy> calibrate_shimmer3(Harness& h, const std::shared_ptr<TestClient>& c) {
-  const std::string dev = h.ids[0];
+  const CalibrationScript script = h.script(c, 0);
   std::map<std::string, Accuracy> acc;
   for (const std::string sensor : {"lnAccel", "wrAccel"}) {
-    const json s = h.ok(c, "calibration.start", {{"device", dev}, {"sensor", sensor}});
+    const json s = script.ok("calibration.start", {{"sensor", sensor}});
     EXPECT_EQ(s["pending_steps"].size(), 6u) << s.dump();
-    h.accel_faces(c, 0, sensor);
-    acc[sensor] = solve_both(h, c, 0, sensor);
+    script.accel_faces(sensor);
+    acc[sensor] = script.solve_both(sensor);
   }
-  h.ok(c, "calibration.start", {{"device", dev}, {"sensor", "gyro"}});
-  h.gyro_steps(c, 0);
-  acc["gyro"] = solve_both(h, c, 0, "gyro");
-  h.ok(c, "calibration.start", {{"device", dev}, {"sensor", "mag"}});
-  h.mag_steps(c, 0);
-  acc["mag"] = solve_both(h, c, 0, "mag");
+  script.ok("calibration.start", {{"sensor", "gyro"}});
+  script.gyro_steps();
+  acc["gyro"] = script.solve_both("gyro");
+  script.ok("calibration.start", {{"sensor", "mag"}});
+  script.mag_rotation();
+  acc["mag"] = script.solve_both("mag");
   for (const auto& [sensor, a] : acc)
     std::printf("Shimmer3 %-8s Shimmer %.4f %%  best %.4f %% %s\n", sensor.c_str(), a.shimmer, a.best,
                 a.best_error.c_str());
@@ -435,19 +277,15 @@ TEST(CalibrationService, Shimmer3EverySensorMatchesTheTruth) {
   EXPECT_TRUE(std::filesystem::exists(h.state_dir / "app-parameters.json"));
 }
 
-// DISABLED until the best-estimate fixes (branch bestfix, core/calibration/best*) land: on the
-// six faces and three exact turns the best method is less accurate than the Shimmer method
-// (lnAccel 0.11 vs 0.06 %, gyro 0.16 vs 0.002 %), and the wide-range accelerometer's best
-// solve given the low-noise face run as a related run refuses with poorAccuracy (54 % |g|;
-// `shimmercal solve WR.jsonl --method best --with LN.jsonl` reproduces it offline).
-TEST(CalibrationService, DISABLED_Shimmer3BestAtLeastAsGoodAsShimmer) {
+// The best method is at least as good as the Shimmer method on every sensor, and never refuses.
+TEST(CalibrationService, Shimmer3BestAtLeastAsGoodAsShimmer) {
   Harness h({"shimmer3-ls016"});
   ASSERT_TRUE(h.sim.ready);
   ASSERT_TRUE(h.connected.at(0));
   auto c = std::make_shared<TestClient>(1);
   for (const auto& [sensor, a] : calibrate_shimmer3(h, c)) {
     EXPECT_TRUE(a.best_error.empty()) << sensor << ": " << a.best_error;
-    EXPECT_LE(a.best, a.shimmer * 1.05 + 0.01) << sensor;
+    EXPECT_TRUE(a.best_at_least_as_good(0.01)) << sensor << ": best " << a.best << " % vs Shimmer " << a.shimmer;
   }
 }
 
@@ -460,15 +298,16 @@ TEST(CalibrationService, Shimmer2rEverySensorMatchesTheTruth) {
   const std::string dev = h.ids[0];
   EXPECT_EQ(Harness::error_code(h.call(c, "calibration.start", {{"device", dev}, {"sensor", "wrAccel"}})),
             "sensorNotAvailable");
-  h.ok(c, "calibration.start", {{"device", dev}, {"sensor", "lnAccel"}});
-  h.accel_faces(c, 0, "lnAccel");
-  const Accuracy accel = solve_both(h, c, 0, "lnAccel");
-  h.ok(c, "calibration.start", {{"device", dev}, {"sensor", "gyro"}});
-  h.gyro_steps(c, 0);
-  const Accuracy gyro = solve_both(h, c, 0, "gyro");
-  h.ok(c, "calibration.start", {{"device", dev}, {"sensor", "mag"}});
-  h.mag_steps(c, 0);
-  const Accuracy mag = solve_both(h, c, 0, "mag");
+  const CalibrationScript script = h.script(c, 0);
+  script.ok("calibration.start", {{"sensor", "lnAccel"}});
+  script.accel_faces("lnAccel");
+  const Accuracy accel = script.solve_both("lnAccel");
+  script.ok("calibration.start", {{"sensor", "gyro"}});
+  script.gyro_steps();
+  const Accuracy gyro = script.solve_both("gyro");
+  script.ok("calibration.start", {{"sensor", "mag"}});
+  script.mag_rotation();
+  const Accuracy mag = script.solve_both("mag");
   std::printf("Shimmer2r lnAccel %.4f/%.4f gyro %.4f/%.4f mag %.4f/%.4f %% (Shimmer/best)\n", accel.shimmer,
               accel.best, gyro.shimmer, gyro.best, mag.shimmer, mag.best);
   EXPECT_LT(accel.shimmer, 0.5);  // 12-bit ADC: coarser than the Shimmer3
@@ -478,23 +317,14 @@ TEST(CalibrationService, Shimmer2rEverySensorMatchesTheTruth) {
     EXPECT_GE(a->shimmer, 0);
     EXPECT_TRUE(a->best_error.empty()) << a->best_error;
   }
-  // best at least as good: see DISABLED_Shimmer3BestAtLeastAsGoodAsShimmer (the Shimmer2r's
-  // lnAccel shows the same: best 0.11 % vs Shimmer 0.05 % in one run).
-  std::printf("Shimmer2r best <= Shimmer: lnAccel %d gyro %d mag %d\n", accel.best <= accel.shimmer * 1.05 + 0.02,
-              gyro.best <= gyro.shimmer * 1.05 + 0.02, mag.best <= mag.shimmer * 1.05 + 0.02);
+  // best at least as good (a floor of 0.02 %: the 12-bit ADC's noise level).
+  EXPECT_TRUE(accel.best_at_least_as_good(0.02)) << "lnAccel best " << accel.best << " % vs Shimmer " << accel.shimmer;
+  EXPECT_TRUE(gyro.best_at_least_as_good(0.02)) << "gyro best " << gyro.best << " % vs Shimmer " << gyro.shimmer;
+  EXPECT_TRUE(mag.best_at_least_as_good(0.02)) << "mag best " << mag.best << " % vs Shimmer " << mag.shimmer;
 }
 
 // Steps in any order and repeated; each mistake gives its own error, never a solution.
-// DISABLED (flaky, about 2 runs in 3): the emulator's 60 s tumble has moments the run's
-// stillness detector judges still for 1.5-2 s, so (1) beginStep x- during the tumble sometimes
-// captures a tilted window (wrongFace "39 deg away") instead of timing out with deviceMoved,
-// and (2) "the tumble has ended" is sometimes seen too early, so the next turn is integrated
-// with the rest of the tumble (rotate-x completes at 307 deg instead of failing at 180 deg;
-// rotate-xyz completes at 97 % coverage instead of poorCoverage). Each error itself has been
-// seen right (wrongFace, deviceMoved, insufficientRotation, poorCoverage, missingFace,
-// unknownStep, invalidParameters); the motion that provokes deviceMoved and the wait for its
-// end need a steadier signal than the detector (open).
-TEST(CalibrationService, DISABLED_EachMistakeHasItsOwnError) {
+TEST(CalibrationService, EachMistakeHasItsOwnError) {
   Harness h({"shimmer3-ls016"});
   ASSERT_TRUE(h.sim.ready);
   ASSERT_TRUE(h.connected.at(0));
@@ -503,24 +333,30 @@ TEST(CalibrationService, DISABLED_EachMistakeHasItsOwnError) {
   h.ok(c, "calibration.start", {{"device", dev}, {"sensor", "lnAccel"}});
 
   // Steps in any order, repeated: y- first, then x+ twice.
-  for (const char* f : {"y-", "x+", "x+"}) EXPECT_TRUE(h.face(c, 0, "lnAccel", f).contains("result")) << f;
+  const CalibrationScript script = h.script(c, 0);
+  for (const char* f : {"y-", "x+", "x+"}) EXPECT_TRUE(script.face("lnAccel", f).contains("result")) << f;
   // Solving now: the faces still missing are named.
   json r = h.call(c, "calibration.solve", {{"device", dev}, {"sensor", "lnAccel"}, {"method", "shimmer"}});
   EXPECT_EQ(Harness::error_code(r), "missingFace") << r.dump();
 
   // Wrong face: z+ is up while x- is asked for; the error names the face that is up.
-  h.move(c, 0, "lnAccel", "face 0 z+");
+  script.motion("lnAccel").move("face 0 z+");
   r = h.call(c, "calibration.beginStep", {{"device", dev}, {"sensor", "lnAccel"}, {"step", "x-"}});
   EXPECT_EQ(Harness::error_code(r), "wrongFace") << r.dump();
   EXPECT_NE(r["error"]["message"].get<std::string>().find("z+"), std::string::npos) << r.dump();
 
-  // Motion during a static step: restarts, then deviceMoved after the settle timeout (device time).
-  const double tumble_from_s = h.begin_motion(c, 0, "lnAccel", "tumble 0 60");
-  h.await_motion(c, 0, "lnAccel", tumble_from_s, false, "tumble");
+  // Motion during a static step: deviceMoved after the settle timeout (30 s of device time).
+  // The motion is ten turns in 50 s about x, horizontal with z+ up: never still (gravity turns
+  // through the case all the time) and never x- up, so no window can be captured, wrong face
+  // or not, and the turn outlasts the timeout. A random tumble would not do: it has moments
+  // the detector rightly calls still, and its end cannot be told from them.
+  const auto lnaccel = script.motion("lnAccel");
+  const double turning_from_s = lnaccel.begin("turn 0 x 3600 50");
+  lnaccel.await_start(turning_from_s, "the long turn");
   r = h.call(c, "calibration.beginStep", {{"device", dev}, {"sensor", "lnAccel"}, {"step", "x-"}});
   EXPECT_EQ(Harness::error_code(r), "deviceMoved") << r.dump();
   EXPECT_FALSE(r["error"]["data"].value("hint", "").empty());
-  h.await_motion(c, 0, "lnAccel", tumble_from_s, true, "tumble");  // before the next run begins
+  lnaccel.await_end(turning_from_s, "the long turn");  // before the next run begins
 
   // The completed steps survived the failures (a repeat is kept; the solver uses the latest).
   json s = h.ok(c, "calibration.status", {{"device", dev}, {"sensor", "lnAccel"}});
@@ -531,15 +367,15 @@ TEST(CalibrationService, DISABLED_EachMistakeHasItsOwnError) {
   // Gyroscope: a half turn is refused at endStep with its own code.
   h.ok(c, "calibration.start", {{"device", dev}, {"sensor", "gyro"}});
   h.ok(c, "calibration.beginStep", {{"device", dev}, {"sensor", "gyro"}, {"step", "rotate-x"}});
-  h.move(c, 0, "gyro", "turn 0 x 180 3");
+  script.motion("gyro").move("turn 0 x 180 3");
   r = h.call(c, "calibration.endStep", {{"device", dev}, {"sensor", "gyro"}, {"step", "rotate-x"}});
   EXPECT_EQ(Harness::error_code(r), "insufficientRotation") << r.dump() << "\n" << h.trail();
 
   // Magnetometer turned about z only (yaw): refused, never a solution.
   h.ok(c, "calibration.start", {{"device", dev}, {"sensor", "mag"}});
-  h.move(c, 0, "mag", "face 0 z+");
+  script.motion("mag").move("face 0 z+");
   h.ok(c, "calibration.beginStep", {{"device", dev}, {"sensor", "mag"}, {"step", "rotate-xyz"}});
-  h.move(c, 0, "mag", "turn 0 z 720 12");
+  script.motion("mag").move("turn 0 z 720 12");
   r = h.call(c, "calibration.endStep", {{"device", dev}, {"sensor", "mag"}, {"step", "rotate-xyz"}});
   EXPECT_EQ(Harness::error_code(r), "poorCoverage") << r.dump() << "\n" << h.trail();
   r = h.call(c, "calibration.solve", {{"device", dev}, {"sensor", "mag"}});
@@ -590,8 +426,9 @@ TEST(CalibrationService, FourDevicesFourClientsAndNoForeignSteps) {
   std::vector<double> errors(4, -1);
   for (std::size_t i = 0; i < 4; ++i) {
     workers.emplace_back([&, i] {
-      h.accel_faces(clients[i], i, "lnAccel");
-      errors[i] = solve_both(h, clients[i], i, "lnAccel").shimmer;
+      const CalibrationScript script = h.script(clients[i], i);
+      script.accel_faces("lnAccel");
+      errors[i] = script.solve_both("lnAccel").shimmer;
     });
   }
   for (auto& w : workers) w.join();
@@ -614,7 +451,7 @@ TEST(CalibrationService, LinkDropFailsTheStepAndTheRunGoesOn) {
   // A turn in progress when the link drops: that step fails with linkLost.
   h.ok(c, "calibration.beginStep", {{"device", dev}, {"sensor", "gyro"}, {"step", "rotate-x"}});
   h.sim.control("fault 0 drop");
-  json s = h.settle(c, 0, "gyro");
+  json s = h.script(c, 0).settle("gyro");
   bool lost = false;
   {
     std::lock_guard lock(h.events_mutex);
@@ -635,7 +472,7 @@ TEST(CalibrationService, LinkDropFailsTheStepAndTheRunGoesOn) {
   EXPECT_EQ(s["completed_steps"][0]["step"], "stationary");
   h.ok(c, "calibration.beginStep", {{"device", dev}, {"sensor", "gyro"}, {"step", "rotate-x"}});
   h.sim.control("turn 0 x 360 4");
-  EXPECT_EQ(h.last_completed(h.settle(c, 0, "gyro")), "rotate-x");
+  EXPECT_EQ(CalibrationScript::last_completed(h.script(c, 0).settle("gyro")), "rotate-x");
 }
 
 TEST(CalibrationService, RangeChangeAbortsTheRun) {

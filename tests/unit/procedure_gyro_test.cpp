@@ -94,6 +94,28 @@ TEST(GyroProcedure, AHalfTurnIsRefusedAsInsufficientRotation) {
   EXPECT_EQ(sol.error().code, codes::kMissingStep);
 }
 
+// A turn begun as the first thing of a run (no samples yet, no stationary step), with the
+// device held still for a while before it turns: the still time gives the offset, so a large
+// gyroscope offset does not add to the angle (it once did: the new detector's first,
+// unjudged samples counted as the turn's start, and the offset was integrated for the whole
+// wait, so a half turn could end by itself as a full one).
+TEST(GyroProcedure, AStillWaitBeforeTheTurnGivesTheOffset) {
+  SimSession s(sim::make_shimmer3_model(24), Hardware::Shimmer3, SensorKind::Gyro, 51.2, 124);
+  s.tamper = [](calibration::ImuSample& x) {
+    if (auto& g = x.of(SensorKind::Gyro)) (*g)[0] += 300;  // about 4.6 deg/s at 500 deg/s
+  };
+  s.begin("rotate-x");
+  s.run(20.0);
+  s.motion().turn(Vec3::UnitX(), 180.0, 3.0);
+  EXPECT_FALSE(s.run_until_step_ends(6.0).has_value()) << "a half turn ended by itself";
+  const auto live = s.proc().active_status();
+  ASSERT_TRUE(live && live->live.turn_deg);
+  EXPECT_NEAR(*live->live.turn_deg, 180.0, 8.0);  // datasheet gain: a few %
+  const auto end = s.end("rotate-x");
+  ASSERT_TRUE(failed(end)) << describe(end);
+  EXPECT_EQ(failed(end)->error.code, codes::kInsufficientRotation);
+}
+
 TEST(GyroProcedure, AnticlockwiseAndWrongAxisTurnsAreRefused) {
   SimSession s = gyro_session(51.2, 23);
   auto end = turn(s, 0, -360.0);

@@ -5,12 +5,14 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cstdio>
 
 #include "core/calibration/coverage.hpp"
 #include "core/calibration/errors.hpp"
 #include "core/procedure/sphere_step.hpp"
 #include "core/sim/metrics.hpp"
+#include "tests/unit/monte_carlo.hpp"
 #include "tests/unit/procedure_test_support.hpp"
 
 namespace shimmercal::procedure {
@@ -105,6 +107,71 @@ TEST(MagSphereProcedure, ProcedureRunsMeetTheBestEstimateTargets) {
   }
 }
 
+// Solves an auto-ended rotation with both methods (the accelerometer's true alignment as the
+// Shimmer method's reference); |m| RMS errors in %, -1 when a method refused.
+std::pair<double, double> solve_rotation(SimSession& s) {
+  calibration::SolveContext ctx;
+  ctx.alignment_reference = *s.model().truth(SensorKind::WrAccel);
+  const auto truth = *s.model().truth(SensorKind::Mag);
+  sim::Rng rng(5);
+  auto error_of = [&](calibration::Method m) {
+    auto sol = s.proc().solve(m, ctx);
+    return sol.ok() ? sim::vector_errors(sol->parameters, truth, 0.49, 300, rng, true).norm_pct.rms : -1.0;
+  };
+  return {error_of(calibration::Method::Shimmer), error_of(calibration::Method::Best)};
+}
+
+// The auto-end rule accepts only rotations both methods calibrate well. Over many seeded
+// tumbles (devices, start attitudes and hand speeds differ), every rotation that ended by
+// itself solves within the Shimmer method's tumble figure (calibration.md: 1.9 % |m| RMS on a
+// full tumble) and the best method's target, and most tumbles do end by themselves. With the
+// earlier rule (the field within 30 deg of every axis) some of the same tumbles end where the
+// Shimmer method's extremes are still far from the axes: the check has teeth.
+TEST(MagSphereProcedure, WhatEndsByItselfIsGoodForBothMethods) {
+  constexpr int kTumbles = 30;
+  auto tumbles = [](double pole_gap_target_deg, std::vector<double>& shimmer, std::vector<double>& best,
+                    std::vector<double>& durations) {
+    int ended = 0;
+    for (uint64_t seed = 1; seed <= kTumbles; ++seed) {
+      ProcedureOptions o;
+      o.pole_gap_target_deg = pole_gap_target_deg;
+      const double rate_dps = seed % 3 == 0 ? 45.0 : seed % 3 == 1 ? 90.0 : 150.0;
+      SimSession s(sim::make_shimmer3_model(1000 + seed), Hardware::Shimmer3, SensorKind::Mag, 51.2, 2000 + seed, o);
+      s.place(s.rng().rotation());
+      s.begin("rotate-xyz");
+      s.motion().tumble(120.0, s.rng().next(), rate_dps);
+      const auto end = s.run_until_step_ends(120.0);
+      if (!completed(end)) continue;  // still turning after 2 min: the user ends it (not judged here)
+      ++ended;
+      durations.push_back(completed(end)->summary.t_end_s - completed(end)->summary.t_begin_s);
+      const auto [e_shimmer, e_best] = solve_rotation(s);
+      shimmer.push_back(e_shimmer);
+      best.push_back(e_best);
+      EXPECT_GE(e_shimmer, 0) << "seed " << seed;
+      EXPECT_GE(e_best, 0) << "seed " << seed;
+    }
+    return ended;
+  };
+  std::vector<double> shimmer, best, durations;
+  const int ended = tumbles(ProcedureOptions{}.pole_gap_target_deg, shimmer, best, durations);
+  EXPECT_GE(ended, kTumbles * 8 / 10) << "the rule should be reachable by a tumble within 2 min";
+  ASSERT_FALSE(shimmer.empty());
+  for (std::size_t i = 0; i < shimmer.size(); ++i) {
+    EXPECT_LT(shimmer[i], 3.0) << "tumble " << i;
+    EXPECT_LT(best[i], 0.1) << "tumble " << i;
+  }
+  std::printf("%d of %d tumbles ended by themselves after %.0f s (median, max %.0f); |m| RMS Shimmer median %.2f %% "
+              "max %.2f %%, best max %.3f %%\n",
+              ended, kTumbles, shimmercal::testing::median(durations),
+              *std::max_element(durations.begin(), durations.end()), shimmercal::testing::median(shimmer),
+              *std::max_element(shimmer.begin(), shimmer.end()), *std::max_element(best.begin(), best.end()));
+
+  std::vector<double> old_shimmer, old_best, old_durations;
+  tumbles(30.0, old_shimmer, old_best, old_durations);
+  ASSERT_FALSE(old_shimmer.empty());
+  EXPECT_GT(*std::max_element(old_shimmer.begin(), old_shimmer.end()), 3.0);
+}
+
 TEST(MagSphereProcedure, AYawOnlyRotationIsRefused) {
   SimSession s = mag_session(51.2, 32);
   s.place(Eigen::Matrix3d::Identity());
@@ -121,6 +188,21 @@ TEST(MagSphereProcedure, AYawOnlyRotationIsRefused) {
     ASSERT_FALSE(sol.ok());
     EXPECT_FALSE(sol.error().code.empty());
   }
+}
+
+// A device at rest never ends the rotation by itself, and ending it is refused: a sphere fitted
+// to the noise of one attitude "covers" the whole map, so the map alone cannot tell.
+TEST(MagSphereProcedure, ADeviceAtRestDoesNotCompleteTheRotation) {
+  SimSession s = mag_session(51.2, 37);
+  s.begin("rotate-xyz");
+  EXPECT_FALSE(s.run_until_step_ends(40.0).has_value()) << "a still device ended the rotation";
+  const auto live = s.proc().active_status();
+  ASSERT_TRUE(live.has_value());
+  EXPECT_EQ(live->message, "turn the device: the magnetometer readings have hardly changed yet");
+  const auto end = s.end("rotate-xyz");
+  ASSERT_TRUE(failed(end)) << describe(end);
+  EXPECT_EQ(failed(end)->error.code, codes::kPoorCoverage);
+  EXPECT_NE(failed(end)->error.message.find("did not turn"), std::string::npos) << failed(end)->error.message;
 }
 
 TEST(MagSphereProcedure, OverflowReadingsAreRejectedAndReported) {
@@ -174,8 +256,9 @@ TEST(MagSphereProcedure, EndsAtTheTargetAt51And1024Hz) {
     ASSERT_TRUE(completed(end)) << rate << ": " << describe(end);
     durations.push_back(completed(end)->summary.t_end_s - completed(end)->summary.t_begin_s);
   }
-  // Same motion, same map: the target is met at nearly the same device time.
-  EXPECT_NEAR(durations[0], durations[1], 1.5);
+  // Same motion, same map: the target is met at nearly the same device time (within a few
+  // seconds: the 12 deg pole-gap bound depends on which sample comes nearest each axis).
+  EXPECT_NEAR(durations[0], durations[1], 3.0);
 }
 
 TEST(MagSphereProcedure, PosesNeedStillness) {
