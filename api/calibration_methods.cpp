@@ -188,7 +188,7 @@ struct WriteChain {
 }  // namespace
 
 
-void register_calibration_methods(MethodTable& table, CalibrationService& calibration) {
+void register_calibration_methods(MethodTable& table, CalibrationService& calibration, BlockingRunner run) {
   const auto device_and_sensor = [] {
     return std::vector<Field>{required_field("device", device_schema()), required_field("sensor", sensor_schema())};
   };
@@ -298,9 +298,11 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
       .requires_auth = true,
       .needs_notifications = false,
       .handler =
-          [&calibration](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
+          [&calibration, run](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
             const auto method = *calibration::parse_method(p["method"].get<std::string>());
-            reply(respond, calibration.solve(p["device"].get<std::string>(), sensor_of(p), method, caller_of(client)));
+            run_and_reply(run, std::move(respond),
+                          [&calibration, device = p["device"].get<std::string>(), sensor = sensor_of(p), method,
+                           caller = caller_of(client)] { return calibration.solve(device, sensor, method, caller); });
           },
   });
   table.add(MethodSpec{

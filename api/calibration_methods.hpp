@@ -13,7 +13,9 @@
 
 namespace shimmercal::api {
 
-void register_calibration_methods(MethodTable& table, CalibrationService& calibration);
+// calibration.solve runs the solver and records the run in the history (an fsync): it works
+// through `run` (BlockingRunner, api/dispatcher.hpp) and replies from there.
+void register_calibration_methods(MethodTable& table, CalibrationService& calibration, BlockingRunner run = {});
 // params.set.
 void register_parameter_methods(MethodTable& table, DeviceService& devices, CalibrationService& calibration);
 // The "app" source of params.get and the app-parameter form of params.writeToDevice.

@@ -66,6 +66,16 @@ bool Responder::done() const {
   return state_->done;
 }
 
+void run_and_reply(const BlockingRunner& run, Responder respond, std::function<Result<nlohmann::json>()> work) {
+  auto job = [respond = std::move(respond), work = std::move(work)] {
+    auto r = work();
+    if (r) respond.result(std::move(*r));
+    else respond.error(r.error());
+  };
+  if (run) run(std::move(job));
+  else job();
+}
+
 // ---- MethodTable --------------------------------------------------------------------
 
 void MethodTable::add(MethodSpec spec) {

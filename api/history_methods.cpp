@@ -58,17 +58,6 @@ Schema solution_schema() {
       "{method, error} (docs/formats.md)");
 }
 
-// Runs `work` where the table was told to, and replies with its result.
-void run_and_reply(const BlockingRunner& run, Responder respond, std::function<Result<json>()> work) {
-  auto job = [respond, work = std::move(work)] {
-    auto r = work();
-    if (r) respond.result(std::move(*r));
-    else respond.error(r.error());
-  };
-  if (run) run(std::move(job));
-  else job();
-}
-
 // The newest face run of the same device recorded before `id`: its faces calibrate the
 // accelerometer that gives a magnetometer run its alignment.
 std::vector<calibration::CalibrationRun> related_face_runs(const HistoryService& history, int64_t id,

@@ -65,9 +65,6 @@ class HistoryService {
   virtual bool persistent() const = 0;
 };
 
-// Where the history methods do their work. Reads and re-solves take milliseconds and touch
-// the disk, so the daemon gives them a worker of their own; tests run them inline.
-using BlockingRunner = std::function<void(std::function<void()>)>;
 
 // JSON forms shared by the methods (and by `shimmercal history`).
 nlohmann::json history_summary_to_json(const HistorySummary& s);
@@ -77,6 +74,8 @@ nlohmann::json history_record_to_json(const HistoryRecord& r);
 // from the newest earlier accelerometer face run of the same device in the history.
 Result<nlohmann::json> resolve_history_entry(const HistoryService& history, int64_t id, const std::string& method);
 
+// Reads and re-solves take milliseconds and touch the disk: they run through `run`
+// (BlockingRunner, api/dispatcher.hpp).
 void register_history_methods(MethodTable& table, const HistoryService& history, BlockingRunner run = {});
 
 }  // namespace shimmercal::api

@@ -227,7 +227,7 @@ struct Daemon::Impl {
     app_parameter_source = api::make_app_parameter_source(*device_manager, *calibration);
     app_parameters = app_parameter_source.get();
     api::register_device_methods(table, *device_manager, &app_parameters);
-    api::register_calibration_methods(table, *calibration);
+    api::register_calibration_methods(table, *calibration, history_runner());
     api::register_parameter_methods(table, *device_manager, *calibration);
     api::register_history_methods(table, history, history_runner());
     if (config.test_source) {
