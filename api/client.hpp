@@ -3,6 +3,8 @@
 // transport (daemon/server) implements these interfaces; api/ only declares them, so the
 // method table can be tested with in-memory clients.
 #include <cstdint>
+#include <memory>
+#include <mutex>
 #include <string>
 #include <string_view>
 
@@ -47,6 +49,25 @@ class ClientSession {
   virtual Result<void> admit_call() = 0;
   // Null when the transport cannot push (HTTP).
   virtual NotificationChannel* notifications() = 0;
+
+  // What the leases this client takes hold on to (api::Caller::alive): it expires with the
+  // session, or earlier through end_leases(), which a transport calls before it writes the
+  // last response of a connection, so a client that has read that reply can never find the
+  // device still held by its own finished connection.
+  std::weak_ptr<const void> lease_token() const {
+    std::lock_guard lock(lease_mutex_);
+    return lease_token_;
+  }
+
+ protected:
+  void end_leases() {
+    std::lock_guard lock(lease_mutex_);
+    lease_token_.reset();
+  }
+
+ private:
+  mutable std::mutex lease_mutex_;
+  std::shared_ptr<const void> lease_token_ = std::make_shared<char>();
 };
 
 }  // namespace shimmercal::api

@@ -234,7 +234,7 @@ DeviceService::Done<DeviceSnapshot> reply_snapshot(const Responder& respond) {
 }  // namespace
 
 Caller caller_of(const std::shared_ptr<ClientSession>& client) {
-  return Caller{client->client_id(), client->peer(), std::weak_ptr<const void>(client)};
+  return Caller{client->client_id(), client->peer(), client->lease_token()};
 }
 
 json parameters_json(const calibration::CalibrationParameters& p) {

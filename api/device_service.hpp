@@ -58,7 +58,9 @@ struct LeaseHolder {
 };
 
 // Who calls: the API passes the client; the daemon's own calls (e.g. --simulate) are
-// internal and need no lease. `alive` expires when the client's connection ends.
+// internal and need no lease. `alive` expires when the client's connection ends
+// (ClientSession::lease_token: over HTTP as soon as the connection's last response is
+// about to be written).
 struct Caller {
   uint64_t client_id = 0;
   std::string peer;

@@ -329,6 +329,9 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
     state_->metrics.http_request(route_, res.result_int()).inc();
     if (close) res.keep_alive(false);
     auto message = std::make_shared<Response>(std::move(res));
+    // The connection's last response: its leases end now, before the client can read it and
+    // call again on a new connection (the session itself lives until the write completes).
+    if (message->need_eof()) end_leases();
     stream_.expires_after(state_->options.http_timeout);
     http::async_write(stream_, *message, [self = shared_from_this(), message](beast::error_code ec, std::size_t) {
       self->on_write(ec, message->need_eof());

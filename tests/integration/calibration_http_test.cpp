@@ -1,14 +1,25 @@
-// Guided calibration through the real shimmercald over plain HTTP (one connection per call,
-// as a curl script or a lab robot does it), with an emulated Shimmer3 moved through the
-// daemon's emulator control port: the six faces of the low-noise accelerometer, solved with
-// both methods and compared with the emulator's ground truth; the app parameters written to
-// the device with read-back; and the run's errors over HTTP (a foreign client, a wrong face).
+// Guided calibration through the real shimmercald, with emulated devices (--simulate,
+// --simulate-fast) moved through the daemon's emulator control port:
+// - a Shimmer3's low-noise accelerometer over plain HTTP (one connection per call, as a curl
+//   script or a lab robot does it), solved with both methods, compared with the emulator's
+//   ground truth, written to the device with read-back, and the run's errors over HTTP;
+// - calls on fresh connections, each changing the device, never refused by their own
+//   previous connection's lease;
+// - every sensor of a Shimmer2r over HTTP against the truth, best at least as good;
+// - four devices calibrated at once by four WebSocket clients, none able to step another's run.
 #include <gtest/gtest.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
+#include <mutex>
 #include <thread>
 
+#include "calibration_script.hpp"
 #include "control_client.hpp"
 #include "core/formats/solution_json.hpp"
 #include "core/sim/metrics.hpp"
@@ -22,35 +33,36 @@ namespace {
 using namespace std::chrono_literals;
 using nlohmann::json;
 
+// A wait-idle replies when the emulator's queued motion is done (a 90 s tumble at most, sped
+// up by --simulate-fast).
+constexpr auto kControlTimeout = 120s;
+
 class CalibrationOverHttp : public ::testing::Test {
  protected:
-  void SetUp() override {
+  // shimmercald with one emulated device per profile (sim-1, sim-2, ...).
+  void start(const std::vector<std::string>& profiles) {
+    std::string list;
+    for (const auto& p : profiles) list += (list.empty() ? "" : ",") + p;
     control_port_ = free_loopback_port();
     daemon_ = std::make_unique<DaemonProcess>(std::vector<std::string>{
-        "--simulate", "1", "--simulate-profiles", "shimmer3-ls016", "--simulate-fast", "--simulate-control-port",
-        std::to_string(control_port_), "--rate-limit-per-s", "1000", "--rate-limit-burst", "1000"});
+        "--simulate", std::to_string(profiles.size()), "--simulate-profiles", list, "--simulate-fast",
+        "--simulate-control-port", std::to_string(control_port_), "--rate-limit-per-s", "1000", "--rate-limit-burst",
+        "1000"});
     ASSERT_TRUE(daemon_->start()) << daemon_->log();
     control_ = std::make_unique<ControlClient>(control_port_);
   }
   void TearDown() override {
-    if (HasFailure()) std::cerr << daemon_->log().substr(daemon_->log().size() > 20000 ? daemon_->log().size() - 20000 : 0);
+    if (HasFailure() && daemon_)
+      std::cerr << daemon_->log().substr(daemon_->log().size() > 20000 ? daemon_->log().size() - 20000 : 0);
   }
 
-  // One JSON-RPC call over its own HTTP connection, as a loopback curl script does.
-  // A lease ends with its connection, and the daemon learns of a closed HTTP connection only
-  // when it reads its end: a call on a new connection may come first and find the device
-  // still held by the previous one (deviceBusy naming it) for a moment. Scripts that make one
-  // connection per call retry such a deviceBusy briefly, as this does (docs/calibrating.md).
+  // One JSON-RPC call over its own HTTP connection, as a loopback curl script does. No retry:
+  // a call never finds the device held by its own previous connection (the lease ends before
+  // that connection's last reply is written).
   json call(const std::string& method, json params) {
-    HttpReply r;
-    for (int attempt = 0;; ++attempt) {
-      r = rpc_post(daemon_->port(), json{{"jsonrpc", "2.0"}, {"id", ++id_}, {"method", method}, {"params", params}},
-                   {{"Connection", "close"}});
-      const json body = r.json_body();
-      const bool busy = body.is_object() && body.contains("error") && body["error"]["data"].value("code", "") == "deviceBusy";
-      if (!busy || attempt == 20) break;
-      std::this_thread::sleep_for(50ms);
-    }
+    const HttpReply r = rpc_post(
+        daemon_->port(), json{{"jsonrpc", "2.0"}, {"id", ++id_}, {"method", method}, {"params", params}},
+        {{"Connection", "close"}});
     EXPECT_EQ(r.status, 200u) << method << ": " << r.ec.message() << " " << r.body.substr(0, 300)
                               << (daemon_->wait_exit(0ms) ? " (the daemon exited)" : "");
     return r.json_body();
@@ -60,78 +72,49 @@ class CalibrationOverHttp : public ::testing::Test {
     EXPECT_TRUE(r.contains("result")) << method << " " << params.dump() << " -> " << r.dump().substr(0, 600);
     return r.value("result", json{});
   }
-  json control(const std::string& line) { return control_->command(line); }
-
-  // Moves the emulated device and waits until the run's own stillness detector has seen the
-  // motion and 1.5 s of stillness after it (the stream lags the emulator under --simulate-fast).
-  void move_to(const std::string& sensor, const std::string& command) {
-    json s;
-    auto deadline = std::chrono::steady_clock::now() + 30s;
-    do {
-      s = ok("calibration.status", {{"device", "sim-1"}, {"sensor", sensor}});
-      if (s["motion"].value("still", false)) break;
-      std::this_thread::sleep_for(20ms);
-    } while (std::chrono::steady_clock::now() < deadline);
-    const double t0 = s.value("device_time_s", 0.0);
-    const json before = control("truth 0");
-    control(command);
-    control("wait-idle 0");
-    if (control("truth 0")["worldFromCase"] == before["worldFromCase"]) return;
-    deadline = std::chrono::steady_clock::now() + 60s;
-    while (std::chrono::steady_clock::now() < deadline) {
-      s = ok("calibration.status", {{"device", "sim-1"}, {"sensor", sensor}});
-      const json& m = s["motion"];
-      const bool moved = m.contains("last_moved_s") && m["last_moved_s"].get<double>() > t0;
-      const bool settled = m.value("still", false) && m.contains("still_since_s") &&
-                           s["device_time_s"].get<double>() - m["still_since_s"].get<double>() >= 1.5;
-      if (moved && settled) return;
-      std::this_thread::sleep_for(20ms);
-    }
-    ADD_FAILURE() << "the run did not see '" << command << "' end: " << s.dump().substr(0, 400);
+  json control(const std::string& line) {
+    std::lock_guard lock(control_mutex_);
+    return control_->command(line, kControlTimeout);
+  }
+  // The calibration script of emulated device `index` over plain HTTP.
+  CalibrationScript script(int index) {
+    return {[this](const std::string& method, const json& params) { return call(method, params); },
+            [this](const std::string& line) { return control(line); }, "sim-" + std::to_string(index + 1), index};
   }
 
   uint16_t control_port_ = 0;
   std::unique_ptr<DaemonProcess> daemon_;
+  std::mutex control_mutex_;
   std::unique_ptr<ControlClient> control_;
   int id_ = 0;
 };
 
 TEST_F(CalibrationOverHttp, SixFacesSolvedWrittenAndCheckedAgainstTheTruth) {
-  ASSERT_EQ(ok("device.connect", {{"device", "sim-1"}})["state"], "connected");
-  ASSERT_EQ(ok("device.startStreaming", {{"device", "sim-1"}})["state"], "streaming");
-  ASSERT_TRUE(ok("calibration.start", {{"device", "sim-1"}, {"sensor", "lnAccel"}}).is_object());
+  start({"shimmer3-ls016"});
+  const CalibrationScript s = script(0);
+  ASSERT_EQ(s.ok("device.connect", json::object())["state"], "connected");
+  ASSERT_EQ(s.ok("device.startStreaming", json::object())["state"], "streaming");
+  ASSERT_TRUE(s.ok("calibration.start", {{"sensor", "lnAccel"}}).is_object());
 
   // A wrong face: the device lies z+ up while x+ is asked for; the error names the face up.
-  move_to("lnAccel", "face 0 z+");
-  json wrong = call("calibration.beginStep", {{"device", "sim-1"}, {"sensor", "lnAccel"}, {"step", "x+"}, {"timeout_s", 30}});
+  s.motion("lnAccel").move("face 0 z+");
+  json wrong = s.call("calibration.beginStep", {{"sensor", "lnAccel"}, {"step", "x+"}, {"timeout_s", 30}});
   ASSERT_TRUE(wrong.contains("error")) << wrong.dump();
   EXPECT_EQ(wrong["error"]["data"]["code"], "wrongFace") << wrong.dump();
   EXPECT_NE(wrong["error"]["message"].get<std::string>().find("z+"), std::string::npos) << wrong.dump();
 
   // The faces in a shuffled order, one re-done; each beginStep returns when its step ends.
   for (const std::string f : {"z+", "x-", "y+", "x+", "z-", "y-", "x-"}) {
-    move_to("lnAccel", "face 0 " + f);
-    const json step =
-        ok("calibration.beginStep", {{"device", "sim-1"}, {"sensor", "lnAccel"}, {"step", f}, {"timeout_s", 60}});
+    s.motion("lnAccel").move("face 0 " + f);
+    const json step = s.ok("calibration.beginStep", {{"sensor", "lnAccel"}, {"step", f}, {"timeout_s", 60}});
     EXPECT_TRUE(step.value("completed", false)) << f << ": " << step.dump().substr(0, 400);
   }
 
   const json truth = control("truth 0");
-  calibration::CalibrationParameters true_params;
-  bool have_truth = false;
-  for (const auto& r : truth["sensors"]["lnAccel"]["ranges"]) {
-    if (r["code"] != 0) continue;
-    auto p = formats::parameters_from_json({{"offset", r["offset"]}, {"sensitivity", r["sensitivity"]},
-                                            {"alignment", r["alignment"]}});
-    ASSERT_TRUE(p);
-    true_params = *p;
-    have_truth = true;
-  }
-  ASSERT_TRUE(have_truth) << truth.dump().substr(0, 400);
-
+  const auto true_params = CalibrationScript::truth_of(truth, "lnAccel", 0);
   sim::Rng rng(11);
   for (const std::string method : {"best", "shimmer"}) {
-    const json r = ok("calibration.solve", {{"device", "sim-1"}, {"sensor", "lnAccel"}, {"method", method}});
+    const json r = s.ok("calibration.solve", {{"sensor", "lnAccel"}, {"method", method}});
     ASSERT_TRUE(r.contains("solution")) << r.dump().substr(0, 400);
     EXPECT_EQ(r["solution"].dump().find("null"), std::string::npos) << r["solution"].dump();
     auto est = formats::parameters_from_json(r["solution"]["parameters"]);
@@ -142,13 +125,13 @@ TEST_F(CalibrationOverHttp, SixFacesSolvedWrittenAndCheckedAgainstTheTruth) {
   }
 
   // The last solve (shimmer) is the app's; it differs from the device until written.
-  json app = ok("params.get", {{"device", "sim-1"}, {"sensor", "lnAccel"}, {"source", "app"}});
+  json app = s.ok("params.get", {{"sensor", "lnAccel"}, {"source", "app"}});
   ASSERT_EQ(app["sensors"].size(), 1u) << app.dump();
   EXPECT_EQ(app["sensors"][0]["origin"], "shimmer") << app.dump();
   EXPECT_TRUE(app["sensors"][0]["differs_from_device"].get<bool>()) << app.dump();
-  const json written = ok("params.writeToDevice", {{"device", "sim-1"}, {"sensors", {"lnAccel"}}});
+  const json written = s.ok("params.writeToDevice", {{"sensors", {"lnAccel"}}});
   EXPECT_EQ(written["written"].size(), 1u) << written.dump();
-  app = ok("params.get", {{"device", "sim-1"}, {"sensor", "lnAccel"}, {"source", "app"}});
+  app = s.ok("params.get", {{"sensor", "lnAccel"}, {"source", "app"}});
   EXPECT_FALSE(app["sensors"][0]["differs_from_device"].get<bool>()) << app.dump();
 
   // Both solves are in the history, re-solvable side by side.
@@ -156,6 +139,180 @@ TEST_F(CalibrationOverHttp, SixFacesSolvedWrittenAndCheckedAgainstTheTruth) {
   ASSERT_GE(history["entries"].size(), 2u) << history.dump().substr(0, 400);
   const json resolved = ok("history.resolve", {{"id", history["entries"][0]["id"]}, {"method", "both"}});
   EXPECT_TRUE(resolved.is_object()) << resolved.dump().substr(0, 400);
+}
+
+// A loopback connection opened before it is needed, so that a call can follow the previous
+// call's reply within microseconds, as the next request of a fast script may.
+class PreparedConnection {
+ public:
+  explicit PreparedConnection(uint16_t port) : fd_(::socket(AF_INET, SOCK_STREAM, 0)) {
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    a.sin_port = htons(port);
+    const timeval timeout{10, 0};
+    ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+    const int one = 1;
+    ::setsockopt(fd_, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+    connected_ = ::connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0;
+  }
+  ~PreparedConnection() { ::close(fd_); }
+  PreparedConnection(const PreparedConnection&) = delete;
+  PreparedConnection& operator=(const PreparedConnection&) = delete;
+
+  // POST /rpc with Connection: close; returns the body as soon as all of it has arrived (by
+  // its Content-Length), without waiting for the server to close. Null on any failure.
+  json call(const json& request) {
+    if (!connected_) return nullptr;
+    const std::string body = request.dump();
+    const std::string text = "POST /rpc HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+                             "Connection: close\r\nContent-Length: " +
+                             std::to_string(body.size()) + "\r\n\r\n" + body;
+    if (::send(fd_, text.data(), text.size(), MSG_NOSIGNAL) != ssize_t(text.size())) return nullptr;
+    std::string in;
+    std::size_t header_end = std::string::npos, length = 0;
+    while (header_end == std::string::npos || in.size() < header_end + length) {
+      char buf[4096];
+      const ssize_t n = ::recv(fd_, buf, sizeof buf, 0);
+      if (n <= 0) return nullptr;
+      in.append(buf, std::size_t(n));
+      if (header_end == std::string::npos && (header_end = in.find("\r\n\r\n")) != std::string::npos) {
+        std::string head = in.substr(0, header_end);
+        for (auto& c : head) c = char(std::tolower(static_cast<unsigned char>(c)));
+        const auto at = head.find("content-length:");
+        if (at == std::string::npos) return nullptr;
+        length = std::stoul(head.substr(at + 15));
+        header_end += 4;
+      }
+    }
+    return json::parse(in.substr(header_end, length), nullptr, false);
+  }
+
+ private:
+  int fd_;
+  bool connected_ = false;
+};
+
+// Quick calls, each on a fresh connection and each changing the device (streaming, runs), the
+// next one sent the moment the previous reply is complete: none finds the device still held by
+// the previous call's connection. Before the lease ended ahead of the last reply, about one in
+// a few hundred such calls got deviceBusy naming the previous connection.
+TEST_F(CalibrationOverHttp, CallsOnFreshConnectionsNeverFindTheirOwnOldLease) {
+  start({"shimmer3-ls016"});
+  ASSERT_EQ(ok("device.connect", {{"device", "sim-1"}})["state"], "connected");
+  ASSERT_EQ(ok("device.startStreaming", {{"device", "sim-1"}})["state"], "streaming");
+  const std::vector<std::pair<std::string, json>> cycle = {
+      {"device.stopStreaming", {{"device", "sim-1"}}},
+      {"calibration.start", {{"device", "sim-1"}, {"sensor", "lnAccel"}}},  // starts streaming again
+      {"calibration.abort", {{"device", "sim-1"}, {"sensor", "lnAccel"}}},
+  };
+  int calls = 0, busy = 0;
+  std::string first_busy;
+  auto next = std::make_unique<PreparedConnection>(daemon_->port());
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int round = 0; round < 40; ++round) {
+    for (const auto& [method, params] : cycle) {
+      auto connection = std::move(next);
+      next = std::make_unique<PreparedConnection>(daemon_->port());
+      const json r =
+          connection->call(json{{"jsonrpc", "2.0"}, {"id", ++id_}, {"method", method}, {"params", params}});
+      ++calls;
+      ASSERT_TRUE(r.is_object()) << method << ": no reply";
+      if (CalibrationScript::error_code(r) == "deviceBusy") {
+        if (busy++ == 0) first_busy = method + ": " + r.dump();
+        continue;
+      }
+      EXPECT_TRUE(r.contains("result")) << method << " -> " << r.dump().substr(0, 400);
+    }
+  }
+  std::printf("%d calls on fresh connections in %.1f s\n", calls,
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  EXPECT_EQ(busy, 0) << busy << " of " << calls << " calls refused; the first: " << first_busy;
+}
+
+// Every sensor of a Shimmer2r over HTTP (one accelerometer, 12-bit ADC), against the truth;
+// the magnetometer rotation ends by itself (the daemon's default acceptance rule).
+TEST_F(CalibrationOverHttp, Shimmer2rEverySensorMatchesTheTruth) {
+  start({"shimmer2r-bts12"});
+  const CalibrationScript s = script(0);
+  ASSERT_EQ(s.ok("device.connect", json::object())["state"], "connected");
+  EXPECT_EQ(CalibrationScript::error_code(s.call("calibration.start", {{"sensor", "wrAccel"}})), "sensorNotAvailable");
+  s.ok("calibration.start", {{"sensor", "lnAccel"}});
+  s.accel_faces("lnAccel");
+  const Accuracy accel = s.solve_both("lnAccel");
+  s.ok("calibration.start", {{"sensor", "gyro"}});
+  s.gyro_steps();
+  const Accuracy gyro = s.solve_both("gyro");
+  s.ok("calibration.start", {{"sensor", "mag"}});
+  s.mag_rotation();
+  const Accuracy mag = s.solve_both("mag");
+  std::printf("Shimmer2r over HTTP: lnAccel %.4f/%.4f gyro %.4f/%.4f mag %.4f/%.4f %% (Shimmer/best)\n",
+              accel.shimmer, accel.best, gyro.shimmer, gyro.best, mag.shimmer, mag.best);
+  EXPECT_LT(accel.shimmer, 0.5);  // 12-bit ADC: coarser than the Shimmer3
+  EXPECT_LT(gyro.shimmer, 1.0);
+  EXPECT_LT(mag.shimmer, 4.0);
+  const std::vector<std::pair<std::string, Accuracy>> results = {{"lnAccel", accel}, {"gyro", gyro}, {"mag", mag}};
+  for (const auto& [name, a] : results) {
+    EXPECT_GE(a.shimmer, 0) << name;
+    EXPECT_TRUE(a.best_error.empty()) << name << ": " << a.best_error;
+    EXPECT_TRUE(a.best_at_least_as_good(0.02)) << name << ": best " << a.best << " % vs Shimmer " << a.shimmer;
+  }
+}
+
+// Four devices, four WebSocket clients (each holding its own connection and so its own
+// leases), calibrating at once; a client cannot step or abort another client's run.
+TEST_F(CalibrationOverHttp, FourDevicesFourClientsAndNoForeignSteps) {
+  start({"shimmer3-ls016", "shimmer3-ls1", "shimmer3-bts07", "shimmer3-ls016"});
+  struct Client {
+    WsClient ws;
+    std::unique_ptr<ControlClient> control;
+    int next_id = 0;
+    json call(const std::string& method, const json& params) {
+      json r = ws.call(WsClient::request(++next_id, method, params), 130s);
+      return r.is_object() ? r : json{{"error", {{"data", {{"code", "testTimeout"}}}}}};
+    }
+  };
+  std::vector<std::unique_ptr<Client>> clients;
+  std::vector<CalibrationScript> scripts;
+  scripts.reserve(4);  // a script's motion() refers to it
+  for (int i = 0; i < 4; ++i) {
+    auto c = std::make_unique<Client>();
+    ASSERT_FALSE(c->ws.connect(daemon_->port()).ec) << i;
+    c->control = std::make_unique<ControlClient>(control_port_);
+    Client* raw = c.get();
+    scripts.emplace_back([raw](const std::string& m, const json& p) { return raw->call(m, p); },
+                         [raw](const std::string& line) { return raw->control->command(line, kControlTimeout); },
+                         "sim-" + std::to_string(i + 1), i);
+    clients.push_back(std::move(c));
+    ASSERT_EQ(scripts[std::size_t(i)].ok("device.connect", json::object())["state"], "connected") << i;
+    scripts[std::size_t(i)].ok("calibration.start", {{"sensor", "lnAccel"}});
+  }
+  // Client 2 can read client 1's run but not step or abort it.
+  auto foreign = [&](const std::string& method, json params) {
+    params["device"] = "sim-1";
+    return clients[1]->call(method, params);
+  };
+  EXPECT_TRUE(foreign("calibration.status", {{"sensor", "lnAccel"}}).contains("result"));
+  EXPECT_EQ(CalibrationScript::error_code(foreign("calibration.beginStep", {{"sensor", "lnAccel"}, {"step", "z+"}})),
+            "deviceBusy");
+  EXPECT_EQ(CalibrationScript::error_code(foreign("calibration.abort", {{"sensor", "lnAccel"}})), "deviceBusy");
+
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<std::thread> workers;
+  std::vector<double> errors(4, -1);
+  for (std::size_t i = 0; i < 4; ++i) {
+    workers.emplace_back([&, i] {
+      scripts[i].accel_faces("lnAccel");
+      errors[i] = scripts[i].solve_both("lnAccel").shimmer;
+    });
+  }
+  for (auto& w : workers) w.join();
+  std::printf("four devices' six faces and solves in %.1f s\n",
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  for (std::size_t i = 0; i < 4; ++i) {
+    EXPECT_GE(errors[i], 0) << i;
+    EXPECT_LT(errors[i], 0.3) << i;
+  }
 }
 
 }  // namespace

@@ -34,10 +34,11 @@ class ControlClient {
   ~ControlClient() {
     if (fd_ >= 0) ::close(fd_);
   }
-  nlohmann::json command(const std::string& line) {
+  // A `wait-idle` replies when the motion is done: give it a timeout of the motion's length.
+  nlohmann::json command(const std::string& line, std::chrono::milliseconds timeout = std::chrono::seconds(5)) {
     const std::string l = line + "\n";
     if (fd_ < 0 || ::send(fd_, l.data(), l.size(), MSG_NOSIGNAL) != ssize_t(l.size())) return nullptr;
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
     while (std::chrono::steady_clock::now() < deadline) {
       if (auto nl = buffer_.find('\n'); nl != std::string::npos) {
         const std::string reply = buffer_.substr(0, nl);
