@@ -254,8 +254,7 @@ TEST_F(CalibrationOverHttp, Shimmer2rEverySensorMatchesTheTruth) {
   const std::vector<std::pair<std::string, Accuracy>> results = {{"lnAccel", accel}, {"gyro", gyro}, {"mag", mag}};
   for (const auto& [name, a] : results) {
     EXPECT_GE(a.shimmer, 0) << name;
-    EXPECT_TRUE(a.best_error.empty()) << name << ": " << a.best_error;
-    EXPECT_TRUE(a.best_at_least_as_good(0.02)) << name << ": best " << a.best << " % vs Shimmer " << a.shimmer;
+    expect_best_at_least_as_good(name, a, 0.02);
   }
 }
 

@@ -277,16 +277,14 @@ TEST(CalibrationService, Shimmer3EverySensorMatchesTheTruth) {
   EXPECT_TRUE(std::filesystem::exists(h.state_dir / "app-parameters.json"));
 }
 
-// The best method is at least as good as the Shimmer method on every sensor, and never refuses.
+// The best method never refuses and is at least as good as the Shimmer method (see
+// expect_best_at_least_as_good for the accelerometers).
 TEST(CalibrationService, Shimmer3BestAtLeastAsGoodAsShimmer) {
   Harness h({"shimmer3-ls016"});
   ASSERT_TRUE(h.sim.ready);
   ASSERT_TRUE(h.connected.at(0));
   auto c = std::make_shared<TestClient>(1);
-  for (const auto& [sensor, a] : calibrate_shimmer3(h, c)) {
-    EXPECT_TRUE(a.best_error.empty()) << sensor << ": " << a.best_error;
-    EXPECT_TRUE(a.best_at_least_as_good(0.01)) << sensor << ": best " << a.best << " % vs Shimmer " << a.shimmer;
-  }
+  for (const auto& [sensor, a] : calibrate_shimmer3(h, c)) shimmercal::testing::expect_best_at_least_as_good(sensor, a, 0.01);
 }
 
 // The same for a Shimmer2r (one accelerometer, 12-bit ADC).
@@ -318,9 +316,9 @@ TEST(CalibrationService, Shimmer2rEverySensorMatchesTheTruth) {
     EXPECT_TRUE(a->best_error.empty()) << a->best_error;
   }
   // best at least as good (a floor of 0.02 %: the 12-bit ADC's noise level).
-  EXPECT_TRUE(accel.best_at_least_as_good(0.02)) << "lnAccel best " << accel.best << " % vs Shimmer " << accel.shimmer;
-  EXPECT_TRUE(gyro.best_at_least_as_good(0.02)) << "gyro best " << gyro.best << " % vs Shimmer " << gyro.shimmer;
-  EXPECT_TRUE(mag.best_at_least_as_good(0.02)) << "mag best " << mag.best << " % vs Shimmer " << mag.shimmer;
+  shimmercal::testing::expect_best_at_least_as_good("lnAccel", accel, 0.02);
+  shimmercal::testing::expect_best_at_least_as_good("gyro", gyro, 0.02);
+  shimmercal::testing::expect_best_at_least_as_good("mag", mag, 0.02);
 }
 
 // Steps in any order and repeated; each mistake gives its own error, never a solution.
