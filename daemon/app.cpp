@@ -224,6 +224,7 @@ struct Daemon::Impl {
     api::register_subscription_methods(table, *publisher);
     calibrations::CalibrationOptions calibration_options;
     calibration_options.state_dir = config.state_dir;
+    calibration_options.file_writer = history_runner();
     calibration = std::make_unique<calibrations::CalibrationManager>(
         io->get_executor(), *device_manager, std::move(calibration_options),
         [this](std::string_view device, nlohmann::json event) { hub.publish_event(device, std::move(event)); },

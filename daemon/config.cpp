@@ -146,7 +146,7 @@ const std::vector<Key>& keys() {
     k.push_back(string_key("log_target", "TARGET", &Config::log_target,
                            "auto (the journal when stderr is connected to it), stderr or journal",
                            {"auto", "stderr", "journal"}));
-    k.push_back(int_key("io_threads", &Config::io_threads, 1, 16, "threads running the event loop"));
+    k.push_back(int_key("io_threads", &Config::io_threads, 1, 16, "threads running the event loop (one streams cheapest; blocking work has its own worker)"));
     k.push_back(int_key("max_message_bytes", &Config::max_message_bytes, 1024, 16 << 20,
                         "largest JSON-RPC message (HTTP body or WebSocket message)"));
     k.push_back(int_key("max_json_depth", &Config::max_json_depth, 2, 256, "deepest nesting of arrays and objects"));

@@ -20,7 +20,7 @@ struct Config {
   std::string state_dir;
   std::string log_level = "info";
   std::string log_target = "auto";
-  int io_threads = 2;
+  int io_threads = 1;  // one thread streams cheapest (docs/performance.md); blocking work has its worker
   int max_message_bytes = 64 * 1024;
   int max_json_depth = 32;
   int max_batch = 32;

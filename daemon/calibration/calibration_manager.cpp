@@ -251,9 +251,11 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
     for (auto& [reply, result] : out.replies) reply(std::move(result));
     if (out.recording) {
       // Off the device strand: a recording of a long run is a few hundred kilobytes.
-      net::post(executor, [self = shared_from_this(), run, rec = out.recording, seq = out.recording_seq] {
+      auto job = [self = shared_from_this(), run, rec = out.recording, seq = out.recording_seq] {
         self->write_recording(*run, *rec, seq);
-      });
+      };
+      if (options.file_writer) options.file_writer(std::move(job));
+      else net::post(executor, std::move(job));
     }
     if (out.remove_run) {
       {

@@ -24,6 +24,7 @@
 #include <string_view>
 
 #include "api/calibration_service.hpp"
+#include "api/dispatcher.hpp"
 #include "api/history_sink.hpp"
 #include "core/procedure/procedure.hpp"
 
@@ -34,6 +35,9 @@ using sensors::SensorKind;
 struct CalibrationOptions {
   std::string state_dir;  // empty: recordings and app parameters are kept in memory only
   procedure::ProcedureOptions procedure;
+  // Where recordings are written (a few hundred kilobytes and an fsync each): the daemon's
+  // blocking worker, so that no I/O thread waits for the disk. Empty: the executor.
+  api::BlockingRunner file_writer;
 };
 
 // Where run events go (the daemon: NotificationHub::publish_event). `event` has a "type".
