@@ -93,7 +93,14 @@ Result<FaceFit> fit_with_faces(const std::vector<Pose>& poses, const std::vector
     noise_ss += 2.0 / 3.0 * (a0 * cov_mid * a0.transpose()).trace();
   }
   FaceFit out;
-  out.placement_rad = std::sqrt(std::max(0.0, residual_ss - noise_ss) / (2.0 * g * g));
+  // The placement counts only when the residuals exceed the noise significantly: with exact
+  // faces their excess is noise itself, and a placement read from it would loosen the faces'
+  // directions and move the fit away from Ferraris for nothing. Under exact placement the
+  // sum is about noise_ss with 9 degrees of freedom (3 pairs x 3 components), relative SD
+  // sqrt(2/9); three SDs is the threshold (as the gyroscope's closure rule).
+  const bool placement_significant = residual_ss > noise_ss * (1.0 + 3.0 * std::sqrt(2.0 / 9.0));
+  out.placement_rad =
+      placement_significant ? std::sqrt(std::max(0.0, residual_ss - noise_ss) / (2.0 * g * g)) : 0.0;
   const double tilt_var = out.placement_rad * out.placement_rad * g * g;
 
   auto unpack_x = [](const Eigen::VectorXd& x, Mat3& a, Vec3& b) {

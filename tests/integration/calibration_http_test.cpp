@@ -210,7 +210,9 @@ TEST_F(CalibrationOverHttp, CallsOnFreshConnectionsNeverFindTheirOwnOldLease) {
   std::string first_busy;
   auto next = std::make_unique<PreparedConnection>(daemon_->port());
   const auto t0 = std::chrono::steady_clock::now();
-  for (int round = 0; round < 40; ++round) {
+  // 45 calls: each takes a device command (~0.2 s); without the fix about 1 call in 6 was
+  // refused, so a regression shows in practically every run.
+  for (int round = 0; round < 15; ++round) {
     for (const auto& [method, params] : cycle) {
       auto connection = std::move(next);
       next = std::make_unique<PreparedConnection>(daemon_->port());
