@@ -238,26 +238,7 @@ TEST_F(CalibrationOverHttp, Shimmer2rEverySensorMatchesTheTruth) {
   start({"shimmer2r-bts12"});
   const CalibrationScript s = script(0);
   ASSERT_EQ(s.ok("device.connect", json::object())["state"], "connected");
-  EXPECT_EQ(CalibrationScript::error_code(s.call("calibration.start", {{"sensor", "wrAccel"}})), "sensorNotAvailable");
-  s.ok("calibration.start", {{"sensor", "lnAccel"}});
-  s.accel_faces("lnAccel");
-  const Accuracy accel = s.solve_both("lnAccel");
-  s.ok("calibration.start", {{"sensor", "gyro"}});
-  s.gyro_steps();
-  const Accuracy gyro = s.solve_both("gyro");
-  s.ok("calibration.start", {{"sensor", "mag"}});
-  s.mag_rotation();
-  const Accuracy mag = s.solve_both("mag");
-  std::printf("Shimmer2r over HTTP: lnAccel %.4f/%.4f gyro %.4f/%.4f mag %.4f/%.4f %% (Shimmer/best)\n",
-              accel.shimmer, accel.best, gyro.shimmer, gyro.best, mag.shimmer, mag.best);
-  EXPECT_LT(accel.shimmer, 0.5);  // 12-bit ADC: coarser than the Shimmer3
-  EXPECT_LT(gyro.shimmer, 1.0);
-  EXPECT_LT(mag.shimmer, 4.0);
-  const std::vector<std::pair<std::string, Accuracy>> results = {{"lnAccel", accel}, {"gyro", gyro}, {"mag", mag}};
-  for (const auto& [name, a] : results) {
-    EXPECT_GE(a.shimmer, 0) << name;
-    expect_best_at_least_as_good(name, a, 0.02);
-  }
+  s.shimmer2r_every_sensor("Shimmer2r over HTTP");
 }
 
 // Four devices, four WebSocket clients (each holding its own connection and so its own

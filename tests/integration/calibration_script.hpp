@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cstdio>
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -164,6 +165,32 @@ class CalibrationScript {
       (method == "shimmer" ? a.shimmer : a.best) = err;
     }
     return a;
+  }
+
+  // The whole Shimmer2r procedure (one accelerometer, 12-bit ADC): lnAccel from six faces,
+  // the gyroscope's steps, the magnetometer's rotation, each solved both ways and checked
+  // against the truth; `label` names the run in the printed figures.
+  void shimmer2r_every_sensor(const std::string& label) const {
+    EXPECT_EQ(error_code(call("calibration.start", {{"sensor", "wrAccel"}})), "sensorNotAvailable");
+    ok("calibration.start", {{"sensor", "lnAccel"}});
+    accel_faces("lnAccel");
+    const Accuracy accel = solve_both("lnAccel");
+    ok("calibration.start", {{"sensor", "gyro"}});
+    gyro_steps();
+    const Accuracy gyro = solve_both("gyro");
+    ok("calibration.start", {{"sensor", "mag"}});
+    mag_rotation();
+    const Accuracy mag = solve_both("mag");
+    std::printf("%s: lnAccel %.4f/%.4f gyro %.4f/%.4f mag %.4f/%.4f %% (Shimmer/best)\n", label.c_str(), accel.shimmer,
+                accel.best, gyro.shimmer, gyro.best, mag.shimmer, mag.best);
+    EXPECT_LT(accel.shimmer, 0.5);  // 12-bit ADC: coarser than the Shimmer3
+    EXPECT_LT(gyro.shimmer, 1.0);
+    EXPECT_LT(mag.shimmer, 4.0);
+    const std::pair<const char*, const Accuracy*> results[] = {{"lnAccel", &accel}, {"gyro", &gyro}, {"mag", &mag}};
+    for (const auto& [name, a] : results) {
+      EXPECT_GE(a->shimmer, 0) << name;
+      expect_best_at_least_as_good(name, *a, 0.02);  // a floor of 0.02 %: the 12-bit ADC's noise level
+    }
   }
 
  private:

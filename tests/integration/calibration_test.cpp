@@ -293,32 +293,7 @@ TEST(CalibrationService, Shimmer2rEverySensorMatchesTheTruth) {
   ASSERT_TRUE(h.sim.ready);
   ASSERT_TRUE(h.connected.at(0));
   auto c = std::make_shared<TestClient>(1);
-  const std::string dev = h.ids[0];
-  EXPECT_EQ(Harness::error_code(h.call(c, "calibration.start", {{"device", dev}, {"sensor", "wrAccel"}})),
-            "sensorNotAvailable");
-  const CalibrationScript script = h.script(c, 0);
-  script.ok("calibration.start", {{"sensor", "lnAccel"}});
-  script.accel_faces("lnAccel");
-  const Accuracy accel = script.solve_both("lnAccel");
-  script.ok("calibration.start", {{"sensor", "gyro"}});
-  script.gyro_steps();
-  const Accuracy gyro = script.solve_both("gyro");
-  script.ok("calibration.start", {{"sensor", "mag"}});
-  script.mag_rotation();
-  const Accuracy mag = script.solve_both("mag");
-  std::printf("Shimmer2r lnAccel %.4f/%.4f gyro %.4f/%.4f mag %.4f/%.4f %% (Shimmer/best)\n", accel.shimmer,
-              accel.best, gyro.shimmer, gyro.best, mag.shimmer, mag.best);
-  EXPECT_LT(accel.shimmer, 0.5);  // 12-bit ADC: coarser than the Shimmer3
-  EXPECT_LT(gyro.shimmer, 1.0);
-  EXPECT_LT(mag.shimmer, 4.0);
-  for (const Accuracy* a : {&accel, &gyro, &mag}) {
-    EXPECT_GE(a->shimmer, 0);
-    EXPECT_TRUE(a->best_error.empty()) << a->best_error;
-  }
-  // best at least as good (a floor of 0.02 %: the 12-bit ADC's noise level).
-  shimmercal::testing::expect_best_at_least_as_good("lnAccel", accel, 0.02);
-  shimmercal::testing::expect_best_at_least_as_good("gyro", gyro, 0.02);
-  shimmercal::testing::expect_best_at_least_as_good("mag", mag, 0.02);
+  h.script(c, 0).shimmer2r_every_sensor("Shimmer2r");
 }
 
 // Steps in any order and repeated; each mistake gives its own error, never a solution.
