@@ -59,7 +59,7 @@ using Handler = std::function<void(const nlohmann::json& params, const std::shar
                                    Responder respond)>;
 
 // Where a method's blocking work runs (disk reads, fsyncs, solvers): the daemon gives such
-// methods one worker thread of their own (Daemon::history_runner()) so that they never hold
+// methods one worker thread of their own (Daemon::blocking_runner()) so that they never hold
 // an I/O thread; an empty runner runs the work inline (tests, library users).
 using BlockingRunner = std::function<void(std::function<void()>)>;
 // Runs `work` through `run` and replies with its result (from the worker's thread).

@@ -224,7 +224,7 @@ struct Daemon::Impl {
     api::register_subscription_methods(table, *publisher);
     calibrations::CalibrationOptions calibration_options;
     calibration_options.state_dir = config.state_dir;
-    calibration_options.file_writer = history_runner();
+    calibration_options.file_writer = blocking_runner();
     calibration = std::make_unique<calibrations::CalibrationManager>(
         io->get_executor(), *device_manager, std::move(calibration_options),
         [this](std::string_view device, nlohmann::json event) { hub.publish_event(device, std::move(event)); },
@@ -232,9 +232,9 @@ struct Daemon::Impl {
     app_parameter_source = api::make_app_parameter_source(*device_manager, *calibration);
     app_parameters = app_parameter_source.get();
     api::register_device_methods(table, *device_manager, &app_parameters);
-    api::register_calibration_methods(table, *calibration, history_runner());
+    api::register_calibration_methods(table, *calibration, blocking_runner());
     api::register_parameter_methods(table, *device_manager, *calibration);
-    api::register_history_methods(table, history, history_runner());
+    api::register_history_methods(table, history, blocking_runner());
     if (config.test_source) {
       test = std::make_unique<TestSource>(*io, hub, streams);
       api::register_test_methods(table, *test);
@@ -262,9 +262,9 @@ struct Daemon::Impl {
     close_history();
   }
 
-  api::BlockingRunner history_runner() {
+  api::BlockingRunner blocking_runner() {
     return [this](std::function<void()> job) {
-      if (history_worker) net::post(*history_worker, std::move(job));
+      if (blocking_worker) net::post(*blocking_worker, std::move(job));
       else job();
     };
   }
@@ -280,15 +280,15 @@ struct Daemon::Impl {
     if ((*store)->persistent()) log->info("history {} (schema {})", path, (*store)->schema_version());
     else log->warn("no state directory: the calibration history is kept in memory only (set --state-dir)");
     history.attach(std::move(*store));
-    history_worker.emplace(1);
+    blocking_worker.emplace(1);
     return {};
   }
 
   // Waits for history work in progress, then closes the file (the WAL is checkpointed).
   void close_history() {
-    if (history_worker) {
-      history_worker->join();
-      history_worker.reset();
+    if (blocking_worker) {
+      blocking_worker->join();
+      blocking_worker.reset();
     }
     if (history.detach()) log->info("history closed");
   }
@@ -471,7 +471,7 @@ struct Daemon::Impl {
   server::StreamRegistry streams;
   Status status;
   HistoryHandle history;
-  std::optional<net::thread_pool> history_worker;  // history.* work: disk reads and re-solves
+  std::optional<net::thread_pool> blocking_worker;  // disk writes and solves: history.*, calibration.solve, recordings
   api::MethodTable table;
   std::unique_ptr<api::Dispatcher> dispatcher;
   std::unique_ptr<net::io_context> io;
@@ -494,7 +494,7 @@ Daemon::Daemon(Config config) : impl_(std::make_unique<Impl>(std::move(config)))
 Daemon::~Daemon() = default;
 const api::MethodTable& Daemon::methods() const { return impl_->table; }
 api::HistorySink& Daemon::history_sink() { return impl_->history; }
-api::BlockingRunner Daemon::history_runner() { return impl_->history_runner(); }
+api::BlockingRunner Daemon::blocking_runner() { return impl_->blocking_runner(); }
 int Daemon::run() { return impl_->run(); }
 
 }  // namespace shimmercal::daemon

@@ -22,10 +22,11 @@ class Daemon {
   // Where the calibration service records every solved run (the SQLite history in the state
   // directory once run() has opened it; historyUnavailable before). Thread-safe; a record()
   // blocks the caller for one durable transaction (tens of ms, mostly fsync,
-  // docs/performance.md), so call it through history_runner(), not on an I/O thread.
+  // docs/performance.md), so call it through blocking_runner(), not on an I/O thread.
   api::HistorySink& history_sink();
-  // Runs a job on the history's worker thread (inline before run() started it).
-  api::BlockingRunner history_runner();
+  // Runs a job on the daemon's one blocking worker thread (history, solves, recordings;
+  // inline before run() started it).
+  api::BlockingRunner blocking_runner();
   // Serves until drained after SIGTERM/SIGINT (exit code 0) or a start-up failure (1). A
   // second signal during the drain ends the process at once (128 + signal).
   int run();
