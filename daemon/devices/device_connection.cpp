@@ -380,6 +380,7 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
       if (self->state != DeviceState::Streaming || self->in_flight || n == buffer.size()) continue;
       const auto interval = self->opt.stream_read_interval;
       if (interval.count() <= 0) continue;
+      l->unwatch();  // what arrives until the next grid point waits in the kernel
       pause.expires_at(Clock::time_point((Clock::now().time_since_epoch() / interval + 1) * interval));
       co_await pause.async_wait(nothrow_awaitable);
       if (gen != self->link_generation) co_return;

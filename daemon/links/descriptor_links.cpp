@@ -99,13 +99,10 @@ class SerialLink final : public StreamLink<stream_descriptor> {
   void close() override { release_port(); }
 
  private:
-  // The descriptor must let go of the fd before sp_close closes it, or it would be closed
-  // twice (and a reused fd number closed under someone else).
+  // The link lets go of the fd before sp_close closes it.
   void release_port() {
     if (port_ == nullptr) return;
-    boost::system::error_code ignored;
-    stream_.cancel(ignored);
-    stream_.release();
+    forget_descriptor();
     sp_close(port_);
     sp_free_port(port_);
     port_ = nullptr;

@@ -57,6 +57,12 @@ class Link {
   // Cancels outstanding operations (they complete with operation_aborted) and releases the
   // device. Idempotent; the destructor calls it.
   virtual void close() = 0;
+  // Takes the link out of the event loop until its next read or write: bytes that arrive
+  // meanwhile wait in the kernel instead of waking the daemon. A device streaming to a
+  // paced reader (one read per stream_batch_ms) would otherwise wake it at every arrival,
+  // hundreds of times a second per device; each paced read now costs two cheap syscalls
+  // (out of and back into the loop) instead. Only with no operation outstanding.
+  virtual void unwatch() {}
 
   // Reads at least one byte into `buffer` (completion: error, bytes read).
   template <class CompletionToken>

@@ -23,6 +23,8 @@ ServerMetrics::ServerMetrics(MetricsRegistry& m)
                              {{"class", "live"}})),
       ws_live_coalesced(m.counter("shimmercal_ws_live_coalesced_total",
                                   "live-data batches replaced by a newer one before a slow client read them")),
+      ws_gathered_writes(m.counter("shimmercal_ws_gathered_writes_total",
+                                   "socket writes that carried several queued WebSocket messages at once")),
       ws_slow_closes(m.counter("shimmercal_ws_slow_client_closes_total",
                                "WebSocket clients closed (1008) because responses and events piled up")),
       ws_auth_closes(m.counter("shimmercal_ws_auth_closes_total",

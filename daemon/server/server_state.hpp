@@ -34,6 +34,7 @@ struct ServerMetrics {
   Counter& ws_sent_control;
   Counter& ws_sent_live;
   Counter& ws_live_coalesced;
+  Counter& ws_gathered_writes;
   Counter& ws_slow_closes;
   Counter& ws_auth_closes;
   Counter& rate_limited;

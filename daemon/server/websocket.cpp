@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include "daemon/server/beast.hpp"
+#include "daemon/server/gathering_socket.hpp"
 #include "daemon/server/token_bucket.hpp"
 
 namespace shimmercal::server {
@@ -18,8 +19,8 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
  public:
   WsSession(tcp::socket&& socket, std::shared_ptr<ServerState> state, bool authenticated)
       : peer_(endpoint_text(socket)),
-        ws_(std::move(socket)),
         state_(std::move(state)),
+        ws_(std::move(socket), state_->metrics.ws_gathered_writes),
         id_(state_->next_client_id++),
         queue_(state_->options.send_queue),
         auth_timer_(ws_.get_executor()),
@@ -201,11 +202,14 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
     if (writing_ || close_started_ || ended_) return;
     auto next = queue_.pop();
     if (!next) {
+      ws_.next_layer().set_more_follows(false);
       if (close_decided_) start_close();
       return;
     }
     writing_ = std::move(next->message);
     writing_live_ = next->live;
+    // Messages queued together leave in one socket write (gathering_socket.hpp).
+    ws_.next_layer().set_more_follows(!queue_.empty());
     ws_.async_write(net::buffer(*writing_), beast::bind_front_handler(&WsSession::on_write, shared_from_this()));
   }
 
@@ -267,8 +271,8 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
   }
 
   std::string peer_;
-  websocket::stream<tcp::socket> ws_;
   std::shared_ptr<ServerState> state_;
+  websocket::stream<GatheringSocket> ws_;
   uint64_t id_;
   beast::flat_buffer buffer_;
   SendQueue queue_;

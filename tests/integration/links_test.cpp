@@ -116,6 +116,18 @@ boost::system::error_code write_all(boost::asio::io_context& io, Link& link, con
   return done->value_or(boost::asio::error::timed_out);
 }
 
+// One read: what it returned, or its error.
+Result<Bytes> read_once(boost::asio::io_context& io, Link& link) {
+  auto chunk = std::make_shared<std::array<uint8_t, 512>>();
+  auto done = std::make_shared<std::optional<std::pair<boost::system::error_code, std::size_t>>>();
+  link.async_read_some(boost::asio::buffer(*chunk), [chunk, done](const boost::system::error_code& ec, std::size_t n) {
+    done->emplace(ec, n);
+  });
+  if (!run_until(io, [&] { return done->has_value(); })) return make_error("testTimeout", "the read did not complete");
+  if ((*done)->first) return make_error("readFailed", (*done)->first.message());
+  return Bytes(chunk->begin(), chunk->begin() + static_cast<long>((*done)->second));
+}
+
 // Every byte value, so framing bytes (0x0A, 0x0D, XON 0x11, XOFF 0x13, 0xFF) are covered.
 Bytes all_byte_values() {
   Bytes b(256);
@@ -270,6 +282,44 @@ TEST(TtyLink, CloseCancelsAPendingRead) {
   EXPECT_EQ(link_error(*state->error, *link).code, codes::kCancelled);
 }
 
+// Paced reading takes the link out of the event loop between reads (Link::unwatch): bytes
+// that arrive meanwhile wait for the next read, writes still go out, close still closes.
+TEST(TtyLink, UnwatchedLinkKeepsArrivingBytesForTheNextRead) {
+  PtyPeer pty;
+  boost::asio::io_context io;
+  auto link = open_ok(io, pty.slave_path());
+  ASSERT_TRUE(link);
+  pty.write({0x01, 0x02});
+  auto first = read_once(io, *link);
+  ASSERT_TRUE(first.ok()) << first.error().message;
+  EXPECT_EQ(*first, (Bytes{0x01, 0x02}));
+
+  link->unwatch();
+  link->unwatch();  // idempotent
+  EXPECT_TRUE(link->is_open());
+  const Bytes bytes = all_byte_values();
+  pty.write(bytes);
+  io.restart();
+  io.run_for(30ms);
+  Bytes got;
+  while (got.size() < bytes.size()) {
+    auto more = read_once(io, *link);
+    ASSERT_TRUE(more.ok()) << more.error().message;
+    got.insert(got.end(), more->begin(), more->end());
+    link->unwatch();
+  }
+  EXPECT_EQ(got, bytes);
+
+  ASSERT_FALSE(write_all(io, *link, {0x0A, 0xFF}));
+  EXPECT_EQ(pty.read(2), (Bytes{0x0A, 0xFF}));
+
+  link->unwatch();
+  link->close();
+  EXPECT_FALSE(link->is_open());
+  auto after = read_once(io, *link);
+  EXPECT_FALSE(after.ok());
+}
+
 TEST(TtyLink, SecondOpenOfTheSamePtyIsBusy) {
   PtyPeer pty;
   boost::asio::io_context io;
@@ -407,6 +457,44 @@ TEST(TcpLink, ConnectsAndCarriesBytesBothWays) {
   const Error e = link_error(*state->error, *link);
   EXPECT_EQ(e.code, codes::kLinkClosed);
   EXPECT_EQ(e.message, link->target() + " closed the connection");
+}
+
+TEST(TcpLink, UnwatchedLinkKeepsArrivingBytesAndClosesCleanly) {
+  boost::asio::io_context io;
+  TcpPeer peer(io);
+  auto link = open_ok(io, peer.uri());
+  ASSERT_TRUE(link);
+  ASSERT_TRUE(run_until(io, [&] { return peer.accepted; }));
+
+  link->unwatch();
+  EXPECT_TRUE(link->is_open());
+  const Bytes bytes = all_byte_values();
+  boost::system::error_code ec;
+  boost::asio::write(peer.socket, boost::asio::buffer(bytes), ec);
+  ASSERT_FALSE(ec);
+  io.restart();
+  io.run_for(30ms);
+  Bytes got;
+  while (got.size() < bytes.size()) {
+    auto more = read_once(io, *link);
+    ASSERT_TRUE(more.ok()) << more.error().message;
+    got.insert(got.end(), more->begin(), more->end());
+    link->unwatch();  // each read takes it back into the loop, as the device connection does
+  }
+  EXPECT_EQ(got, bytes);
+
+  // A write while unwatched, then a close while unwatched: the peer gets both.
+  ASSERT_FALSE(write_all(io, *link, {0x20, 0x21, 0x22}));
+  Bytes received(3);
+  boost::asio::read(peer.socket, boost::asio::buffer(received), ec);
+  ASSERT_FALSE(ec);
+  EXPECT_EQ(received, (Bytes{0x20, 0x21, 0x22}));
+  link->unwatch();
+  link->close();
+  EXPECT_FALSE(link->is_open());
+  std::array<uint8_t, 1> one{};
+  boost::asio::read(peer.socket, boost::asio::buffer(one), ec);
+  EXPECT_EQ(ec, boost::asio::error::eof);
 }
 
 TEST(TcpLink, RefusedPortIsConnectionRefused) {

@@ -430,6 +430,32 @@ TEST_F(Server, NotificationsOnlyAfterTheSubscribeReply) {
   EXPECT_EQ(source->wait_response(2, 30s)["result"]["emitted"], 1500);
 }
 
+TEST_F(Server, MessagesQueuedTogetherLeaveInOneWriteIntactAndInOrder) {
+  // A burst queues many messages behind the one being written; they go out gathered into
+  // few socket writes (gathering_socket.hpp), and the client must still read every frame
+  // whole and in order.
+  auto c = ws();
+  const std::string id = c->call(rpc(1, "events.subscribe", {{"device", "test"}}))["result"]["subscription"];
+  const double gathered_before = metric("shimmercal_ws_gathered_writes_total");
+  ASSERT_TRUE(c->send(rpc(2, "test.emitEvents", {{"count", 200}})));
+  int next_seq = 1;
+  bool replied = false;
+  while (next_seq <= 200 || !replied) {
+    const WsClient::Frame f = c->read(10s);
+    ASSERT_EQ(f.kind, WsClient::Frame::Message) << "after event " << next_seq - 1;
+    const json j = json::parse(f.text);
+    if (j.contains("id")) {
+      EXPECT_EQ(j["result"]["emitted"], 200);
+      replied = true;
+      continue;
+    }
+    ASSERT_EQ(j["params"]["subscription"], id);
+    ASSERT_EQ(j["params"]["result"]["seq"], next_seq) << "an event was lost or reordered";
+    ++next_seq;
+  }
+  EXPECT_GT(metric("shimmercal_ws_gathered_writes_total"), gathered_before) << "every message had a write of its own";
+}
+
 TEST_F(Server, UnsubscribeStopsDeliveryAndIdsAreScopedToTheConnection) {
   auto c = ws();
   const std::string id = c->call(rpc(1, "events.subscribe", {{"device", "test"}}))["result"]["subscription"];
