@@ -128,6 +128,20 @@ Result<Bytes> read_once(boost::asio::io_context& io, Link& link) {
   return Bytes(chunk->begin(), chunk->begin() + static_cast<long>((*done)->second));
 }
 
+// Reads `count` bytes as the device connection paces them: the link is unwatched between
+// reads. Fewer bytes when a read fails.
+Bytes read_paced(boost::asio::io_context& io, Link& link, std::size_t count) {
+  Bytes got;
+  while (got.size() < count) {
+    auto more = read_once(io, link);
+    EXPECT_TRUE(more.ok()) << more.error().message;
+    if (!more.ok()) break;
+    got.insert(got.end(), more->begin(), more->end());
+    link.unwatch();
+  }
+  return got;
+}
+
 // Every byte value, so framing bytes (0x0A, 0x0D, XON 0x11, XOFF 0x13, 0xFF) are covered.
 Bytes all_byte_values() {
   Bytes b(256);
@@ -301,14 +315,7 @@ TEST(TtyLink, UnwatchedLinkKeepsArrivingBytesForTheNextRead) {
   pty.write(bytes);
   io.restart();
   io.run_for(30ms);
-  Bytes got;
-  while (got.size() < bytes.size()) {
-    auto more = read_once(io, *link);
-    ASSERT_TRUE(more.ok()) << more.error().message;
-    got.insert(got.end(), more->begin(), more->end());
-    link->unwatch();
-  }
-  EXPECT_EQ(got, bytes);
+  EXPECT_EQ(read_paced(io, *link, bytes.size()), bytes);
 
   ASSERT_FALSE(write_all(io, *link, {0x0A, 0xFF}));
   EXPECT_EQ(pty.read(2), (Bytes{0x0A, 0xFF}));
@@ -474,14 +481,7 @@ TEST(TcpLink, UnwatchedLinkKeepsArrivingBytesAndClosesCleanly) {
   ASSERT_FALSE(ec);
   io.restart();
   io.run_for(30ms);
-  Bytes got;
-  while (got.size() < bytes.size()) {
-    auto more = read_once(io, *link);
-    ASSERT_TRUE(more.ok()) << more.error().message;
-    got.insert(got.end(), more->begin(), more->end());
-    link->unwatch();  // each read takes it back into the loop, as the device connection does
-  }
-  EXPECT_EQ(got, bytes);
+  EXPECT_EQ(read_paced(io, *link, bytes.size()), bytes);
 
   // A write while unwatched, then a close while unwatched: the peer gets both.
   ASSERT_FALSE(write_all(io, *link, {0x20, 0x21, 0x22}));
