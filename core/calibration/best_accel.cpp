@@ -18,7 +18,10 @@ namespace {
 using best::warning;
 
 constexpr std::size_t kMinPoses = 6;
-constexpr std::size_t kFullModelMinPoses = 12;
+constexpr std::size_t kFullModelMinPoses = 12;  // distinct attitudes (distinct_attitudes)
+// Poses closer than this in direction are one attitude for the model choice: a related run's
+// still stretch at a face measures that face again, not the non-orthogonality.
+constexpr double kDistinctAttitude_deg = 10.0;
 // Typical non-orthogonality of a MEMS triad (calibration.md §7.1): what a 6-parameter fit
 // leaves out, counted in its predicted error.
 constexpr double kTypicalNonorthogonality_rad = 0.5 * kRadPerDeg;
@@ -47,6 +50,37 @@ void add_poses(const CalibrationRun& r, SensorKind sensor, const std::optional<N
     if (st.n < 2) continue;
     poses.push_back({st.mean, st.variance, st.n, faces_count ? sp.face : std::nullopt, sp.label});
   }
+}
+
+// The white noise of the accelerometer is the same in every still pose, but a pose's own
+// scatter over ~100 samples is known to ±14 % only; weights from it would move the fit away
+// from the equal-weight (Ferraris) solution for nothing. So every pose whose scatter agrees
+// with the pooled variance (per axis, over the poses that agree) gets the pooled one; a pose
+// whose scatter exceeds it significantly (slow motion, vibration) keeps its own.
+void pool_noise(std::vector<Pose>& poses) {
+  auto agrees = [](const Pose& p, const Vec3& pooled) {
+    const double dof = 3.0 * double(p.n - 1);
+    const Vec3 floor = pooled.cwiseMax(Vec3::Constant(1.0 / 12.0));  // at least quantisation
+    return p.variance.cwiseQuotient(floor).sum() * double(p.n - 1) <= best::chi_square_bound(dof, 3.0);
+  };
+  auto pooled_over = [&poses](const std::optional<Vec3>& reference, auto&& agree) -> std::optional<Vec3> {
+    Vec3 ss = Vec3::Zero();
+    double dof = 0;
+    for (const auto& p : poses) {
+      if (p.n < 2 || (reference && !agree(p, *reference))) continue;
+      ss += p.variance * double(p.n - 1);
+      dof += double(p.n - 1);
+    }
+    if (!(dof > 0)) return std::nullopt;
+    return Vec3(ss / dof);
+  };
+  // Twice: the second pool leaves out the poses that disagree with the first.
+  const auto first = pooled_over(std::nullopt, agrees);
+  if (!first) return;
+  const auto pooled = pooled_over(first, agrees);
+  if (!pooled) return;
+  for (auto& p : poses)
+    if (p.n >= 2 && agrees(p, *pooled)) p.variance = *pooled;
 }
 
 // Normalised symmetric cross terms xy, xz, yz of the left polar factor P of A (A = P U): the
@@ -84,24 +118,33 @@ Result<FaceFit> fit_with_faces(const std::vector<Pose>& poses, const std::vector
   // E Σ|v_k|² = 2 g² σ² + Σ_k (2/3) tr(M⁻¹ Cov(mid_k) M⁻ᵀ). The noise is counted once, in the
   // residuals' own weights, not again as placement.
   const Mat3 a0 = ferraris->gain_matrix().inverse();
+  auto mean_covariance = [&a0](const Pose& p) {  // of the calibrated mean, (m/s²)²
+    return Mat3(a0 * p.variance.cwiseMax(Vec3::Constant(1.0 / 12.0)).asDiagonal() * a0.transpose() / double(p.n));
+  };
   double residual_ss = 0, noise_ss = 0;
   for (std::size_t k = 0; k < 3; ++k) {
     residual_ss += (a0 * ((means[2 * k] + means[2 * k + 1]) / 2.0 - ferraris->offset)).squaredNorm();
-    Mat3 cov_mid = Mat3::Zero();
-    for (const Pose* f : {faces[2 * k], faces[2 * k + 1]})
-      cov_mid += Mat3(f->variance.cwiseMax(Vec3::Constant(1.0 / 12.0)).asDiagonal()) / (4.0 * double(f->n));
-    noise_ss += 2.0 / 3.0 * (a0 * cov_mid * a0.transpose()).trace();
+    Mat3 cov_mid = Mat3::Zero();  // calibrated
+    for (const Pose* f : {faces[2 * k], faces[2 * k + 1]}) cov_mid += mean_covariance(*f) / 4.0;
+    noise_ss += 2.0 / 3.0 * cov_mid.trace();
   }
   FaceFit out;
-  // The placement counts only when the residuals exceed the noise significantly: with exact
-  // faces their excess is noise itself, and a placement read from it would loosen the faces'
-  // directions and move the fit away from Ferraris for nothing. Under exact placement the
-  // sum is about noise_ss with 9 degrees of freedom (3 pairs x 3 components), relative SD
-  // sqrt(2/9); three SDs is the threshold (as the gyroscope's closure rule).
-  const bool placement_significant = residual_ss > noise_ss * (1.0 + 3.0 * std::sqrt(2.0 / 9.0));
-  out.placement_rad =
-      placement_significant ? std::sqrt(std::max(0.0, residual_ss - noise_ss) / (2.0 * g * g)) : 0.0;
+  // The placement counts only as far as the residuals exceed what the noise can make of them:
+  // with exact faces their excess is noise itself, and a placement read from it loosens the
+  // faces' directions (whose tangential components fix the offsets of the horizontal axes)
+  // and moves the fit away from Ferraris for nothing: up to 2.5 times the Shimmer method's
+  // offset error (measured). Under exact placement the sum is noise_ss times a chi-square
+  // with 6 degrees of freedom / 6 (three midpoints' deviations from their mean: 3 x 3
+  // components less the 3 of the mean). What noise can make is its four-SD tail (p ≈ 3e-5;
+  // mean + 3 SDs of 9 degrees of freedom, the rule before, was exceeded in 2 % of exact runs),
+  // and only the excess over it is placement: no jump at the bound, and a real placement
+  // (0.25 deg: residuals ~1000 times the noise) is read unchanged.
+  constexpr double kFerrarisResidualDof = 6.0;
+  const double noise_bound_ss = noise_ss * best::chi_square_bound(kFerrarisResidualDof, 4.0) / kFerrarisResidualDof;
+  out.placement_rad = std::sqrt(std::max(0.0, residual_ss - noise_bound_ss) / (2.0 * g * g));
   const double tilt_var = out.placement_rad * out.placement_rad * g * g;
+  std::vector<Mat3> tangential_cov;
+  for (const auto& p : poses) tangential_cov.push_back(p.face ? mean_covariance(p) : Mat3::Zero());
 
   auto unpack_x = [](const Eigen::VectorXd& x, Mat3& a, Vec3& b) {
     for (int i = 0; i < 3; ++i)
@@ -136,9 +179,8 @@ Result<FaceFit> fit_with_faces(const std::vector<Pose>& poses, const std::vector
       if (!poses[i].face) continue;
       const Vec3 e = face_up_vector(*poses[i].face);
       const Vec3 t1 = e.unitOrthogonal(), t2 = e.cross(t1);
-      const double sd = std::sqrt(radial_var[i] + tilt_var);
-      add(t1, d, t1.dot(c), sd);
-      add(t2, d, t2.dot(c), sd);
+      // Across the face, the noise of the axes lying horizontal (not the radial one's).
+      for (const Vec3& t : {t1, t2}) add(t, d, t.dot(c), std::sqrt(t.dot(tangential_cov[i] * t) + tilt_var));
     }
     // Prior on the cross terms, by forward differences (they depend on A only).
     const Vec3 cross = cross_terms(a);
@@ -200,6 +242,7 @@ Result<Solution> solve_best_accel(const CalibrationRun& run, const BestContext& 
     add_poses(*rel, sensor, rel_noise, poses, warnings, false);
     extra_from_related += poses.size() - before;
   }
+  pool_noise(poses);
   std::size_t face_count = 0;
   for (const auto& p : poses) face_count += p.face ? 1 : 0;
   if (poses.size() < kMinPoses)
@@ -234,7 +277,19 @@ Result<Solution> solve_best_accel(const CalibrationRun& run, const BestContext& 
   opt.radius = g;
   opt.weights = weights;
   opt.s2_floor = 1.0;
-  EllipsoidModel model = poses.size() >= kFullModelMinPoses ? EllipsoidModel::Full : EllipsoidModel::Diagonal;
+  // The cross terms of T show only in poses between the axes: six faces measured twice (a face
+  // run's stills offered to the other accelerometer) leave them free, and a 9-parameter fit
+  // of them goes wrong by degrees (faceMismatch on 1 solve in 100, measured).
+  std::vector<Vec3> attitudes;
+  for (const auto& m : means) {
+    const Vec3 d = start->shape * (m - start->center);
+    if (!(d.norm() > 0)) continue;
+    if (std::none_of(attitudes.begin(), attitudes.end(),
+                     [&d](const Vec3& a) { return angle_between_deg(a, d) < kDistinctAttitude_deg; }))
+      attitudes.push_back(d);
+  }
+  const std::size_t distinct_attitudes = attitudes.size();
+  EllipsoidModel model = distinct_attitudes >= kFullModelMinPoses ? EllipsoidModel::Full : EllipsoidModel::Diagonal;
   auto fit = refine_ellipsoid(means, *start, model, opt);
   if (model == EllipsoidModel::Full && (!fit || fit->lsq.rank_deficient)) {
     model = EllipsoidModel::Diagonal;
@@ -248,16 +303,16 @@ Result<Solution> solve_best_accel(const CalibrationRun& run, const BestContext& 
     warnings.push_back(warning(
         "fewPoses",
         face_count == 6
-            ? fmt::format("{} static poses are too few to measure the non-orthogonality of the axes; it comes "
-                          "from the directions of the six faces, as well as they were placed (1 deg of tilt costs "
-                          "about 0.5 % of g)",
-                          poses.size())
-            : fmt::format("{} static poses fix offsets and gains; the non-orthogonality of the axes (typically "
-                          "0.5 deg, up to about 0.4 % of g) is only estimated from the face directions, as well as "
-                          "they were placed",
-                          poses.size()),
+            ? fmt::format("{} distinct static attitudes are too few to measure the non-orthogonality of the "
+                          "axes; it comes from the directions of the six faces, as well as they were placed (1 deg "
+                          "of tilt costs about 0.5 % of g)",
+                          distinct_attitudes)
+            : fmt::format("{} distinct static attitudes fix offsets and gains; the non-orthogonality of the axes "
+                          "(typically 0.5 deg, up to about 0.4 % of g) is only estimated from the face directions, "
+                          "as well as they were placed",
+                          distinct_attitudes),
         fmt::format("add at least {} 'pose' steps at tilted attitudes (corners and edges down)",
-                    kFullModelMinPoses - poses.size())));
+                    kFullModelMinPoses - distinct_attitudes)));
   const Ellipsoid& ell = fit->ellipsoid;  // |T(u - b)| = g, T in m/s² per count
 
   // 3. Rotation to the case frame from the faces.

@@ -234,4 +234,9 @@ Mat3 skew(const Vec3& v) {
   return s;
 }
 
+double chi_square_bound(double dof, double z) {
+  const double h = 2.0 / (9.0 * dof);
+  return dof * std::pow(1.0 - h + z * std::sqrt(h), 3);
+}
+
 }  // namespace shimmercal::calibration::best

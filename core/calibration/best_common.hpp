@@ -71,4 +71,9 @@ Mat3 weighted_kabsch(const std::vector<Vec3>& a, const std::vector<Vec3>& b, con
 
 Mat3 skew(const Vec3& v);
 
+// The value a sum of `dof` squared unit normals exceeds with the probability a normal
+// variable exceeds `z` SDs (Wilson–Hilferty). For a few degrees of freedom the sum is skewed,
+// so "mean + z SDs" would be exceeded several times more often.
+double chi_square_bound(double dof, double z);
+
 }  // namespace shimmercal::calibration::best

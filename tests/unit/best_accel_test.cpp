@@ -2,6 +2,8 @@
 // calibration.md §7.1, uncertainty against Monte-Carlo, the six-face fallback, refusals.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 
 #include "core/calibration/best.hpp"
@@ -197,6 +199,90 @@ TEST(BestAccel, PerfectlyPlacedSixFacesAreAtLeastAsGoodAsTheShimmerMethod) {
                 c.name, kCleanTrials, median(best), median(shimmer));
     EXPECT_LE(median(best), median(shimmer) * 1.02 + 0.001) << c.name;
   }
+}
+
+// The end-to-end outlier (docs/calibration.md, "Six exact faces"): six faces placed exactly and
+// captured as the procedures capture them (2 s windows at 51.2 Hz) with the emulator's noise
+// model, many seeds. Both methods average the same six means, and with the same noise on every
+// face the fit with the faces known is the Ferraris solution to first order, so best must not
+// be worse beyond what remains: the per-axis noise pooled over the faces (known to ±6 % from
+// 6 x 103 samples) and the fit's second-order terms, under 5.5 % over 300 trials per
+// accelerometer (measured). Margin: 5 % plus 0.002 % of g for figures near zero. Measured at
+// |g| and at 1 m/s², where offset errors count ten times as much (the end-to-end figure).
+// Before the fix, 1 solve in 50 read a placement from noise (worst 2.5 times the Shimmer
+// error) and the faces' own scatter weighted them (p95 1.15 times).
+TEST(BestAccel, SixExactFacesAsCapturedAreNeverWorseThanTheShimmerMethod) {
+  constexpr int kSeeds = 60;
+  struct Case {
+    const char* name;
+    sensors::Hardware hardware;
+    SensorKind sensor;
+  };
+  for (const Case& c : {Case{"Shimmer3 lnAccel", sensors::Hardware::Shimmer3, SensorKind::LnAccel},
+                        Case{"Shimmer3 wrAccel", sensors::Hardware::Shimmer3, SensorKind::WrAccel},
+                        Case{"Shimmer2r lnAccel", sensors::Hardware::Shimmer2r, SensorKind::LnAccel}}) {
+    for (const double magnitude_mps2 : {kStandardGravity, 1.0}) {
+      std::vector<double> ratio;
+      double best_ss = 0, shimmer_ss = 0;
+      for (int i = 0; i < kSeeds; ++i) {
+        const uint64_t seed = 9000 + uint64_t(i);
+        ImuModel model = c.hardware == sensors::Hardware::Shimmer3 ? sim::make_shimmer3_model(seed)
+                                                                   : sim::make_shimmer2r_model(seed);
+        ScenarioBuilder b(model, sim::device_info_for(model, c.hardware, 51.2), c.sensor, seed * 5 + 3);
+        for (Face f : kAllFaces) b.face(f, 0.0, 2.0);
+        const auto truth = *model.truth(c.sensor);
+        const auto sb = solve(b.run(), Method::Best);
+        const auto ss = solve(b.run(), Method::Shimmer);
+        ASSERT_TRUE(sb.ok()) << c.name << ": " << sb.error().message;
+        ASSERT_TRUE(ss.ok()) << c.name << ": " << ss.error().message;
+        sim::Rng r1(seed), r2(seed);  // the same test directions for both
+        const double best = sim::vector_errors(sb->parameters, truth, magnitude_mps2, 300, r1).norm_pct.rms;
+        const double shimmer = sim::vector_errors(ss->parameters, truth, magnitude_mps2, 300, r2).norm_pct.rms;
+        EXPECT_LE(best, 1.05 * shimmer + 0.002) << c.name << " at " << magnitude_mps2 << " m/s^2, seed " << seed;
+        ratio.push_back(best / shimmer);
+        best_ss += best * best;
+        shimmer_ss += shimmer * shimmer;
+      }
+      std::printf("[best accel] %s, 6 exact faces of 2 s, %d seeds, at %.2f m/s^2: |g| error RMS best %.4f %%, "
+                  "Shimmer %.4f %%; best/Shimmer median %.3f, max %.3f\n",
+                  c.name, kSeeds, magnitude_mps2, std::sqrt(best_ss / kSeeds), std::sqrt(shimmer_ss / kSeeds),
+                  median(ratio), *std::max_element(ratio.begin(), ratio.end()));
+      EXPECT_LE(best_ss, shimmer_ss * 1.01 * 1.01) << c.name;
+    }
+  }
+}
+
+// The wide-range accelerometer's faces with the low-noise run's faces offered as related poses
+// (a face run records both accelerometers, as end to end): twelve poses in six directions
+// leave the ellipsoid's cross terms free. They once chose the 9-parameter fit, which went
+// degrees wrong and refused 1 solve in 100 with faceMismatch; now never refused, and better
+// than without the related poses on average (the extra radial equations).
+TEST(BestAccel, AFaceRunOfTheOtherAccelerometerAddsPosesWithoutMisfitting) {
+  constexpr int kSeeds = 100;
+  double with_ss = 0, without_ss = 0;
+  for (int i = 0; i < kSeeds; ++i) {
+    const uint64_t seed = 60000 + uint64_t(i);
+    ImuModel model = sim::make_shimmer3_model(seed);
+    ScenarioBuilder ln = builder(model, SensorKind::LnAccel, seed * 3 + 1);
+    ScenarioBuilder wr = builder(model, SensorKind::WrAccel, seed * 3 + 2);
+    for (Face f : kAllFaces) ln.face(f, 0.0, 2.0), wr.face(f, 0.0, 2.0);
+    const CalibrationRun ln_run = ln.take_run();
+    SolveContext ctx;
+    ctx.related_runs = {&ln_run};
+    const auto with = solve(wr.run(), Method::Best, ctx);
+    const auto without = solve(wr.run(), Method::Best);
+    ASSERT_TRUE(with.ok()) << "seed " << seed << ": " << with.error().message;
+    ASSERT_TRUE(without.ok()) << "seed " << seed << ": " << without.error().message;
+    EXPECT_EQ(with->figure("related_pose_count")->value, 6.0);
+    const auto truth = *model.truth(SensorKind::WrAccel);
+    sim::Rng r1(seed), r2(seed);
+    with_ss += std::pow(sim::vector_errors(with->parameters, truth, kStandardGravity, 300, r1).norm_pct.rms, 2);
+    without_ss += std::pow(sim::vector_errors(without->parameters, truth, kStandardGravity, 300, r2).norm_pct.rms, 2);
+  }
+  std::printf("[best accel] wrAccel 6 exact faces, %d seeds: |g| error RMS %.4f %% with the lnAccel run's 6 stills, "
+              "%.4f %% without\n",
+              kSeeds, std::sqrt(with_ss / kSeeds), std::sqrt(without_ss / kSeeds));
+  EXPECT_LT(with_ss, without_ss);
 }
 
 TEST(BestAccel, StillIntervalsOfARelatedGyroRunAddPoses) {
