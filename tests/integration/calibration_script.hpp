@@ -21,7 +21,8 @@
 namespace shimmercal::testing {
 
 struct Accuracy {
-  // accelerometer and magnetometer: |v| RMS %; gyroscope: scale RMS %; -1: not solved
+  // accelerometer: |g| RMS % (over orientations of 1 g); magnetometer: |m| RMS %; gyroscope:
+  // scale RMS %; -1: not solved
   double shimmer = -1, best = -1;
   std::string best_error;  // the best method's error code and message when it refused
   // "At least as good": within 5 % of the Shimmer figure plus a floor for figures at the
@@ -29,17 +30,14 @@ struct Accuracy {
   bool best_at_least_as_good(double floor_pct) const { return best >= 0 && best <= shimmer * 1.05 + floor_pct; }
 };
 
-// The best method at least as good as the Shimmer method, where that holds: gyroscope and
-// magnetometer. For the accelerometers from six faces alone (no extra poses) it does not yet:
-// both figures sit at the six-face noise floor (0.01-0.08 % of g) and in about one run in
-// ten best comes out worse by 0.02-0.04 % of g (an open finding in the best solver's face
-// fit, docs/calibration.md "Best estimate"); there best is only held to a bound.
+// The best method at least as good as the Shimmer method, every sensor. On six exact faces the
+// accelerometers' best is the Ferraris solution to first order (tests/unit BestAccel
+// SixExactFaces...: within 1 % of it); with a face run's stills added (wrAccel after
+// lnAccel) it is a different estimate, better on average (0.0068 against 0.0081 % of g over
+// 100 seeds) and within 1.5 times in every one of 300 (docs/calibration.md "Six exact faces").
 inline void expect_best_at_least_as_good(const std::string& sensor, const Accuracy& a, double floor_pct) {
   EXPECT_TRUE(a.best_error.empty()) << sensor << ": " << a.best_error;
-  if (sensor == "lnAccel" || sensor == "wrAccel")
-    EXPECT_LT(a.best, 0.15) << sensor << ": best " << a.best << " % vs Shimmer " << a.shimmer;
-  else
-    EXPECT_TRUE(a.best_at_least_as_good(floor_pct)) << sensor << ": best " << a.best << " % vs Shimmer " << a.shimmer;
+  EXPECT_TRUE(a.best_at_least_as_good(floor_pct)) << sensor << ": best " << a.best << " % vs Shimmer " << a.shimmer;
 }
 
 class CalibrationScript {
@@ -141,8 +139,8 @@ class CalibrationScript {
   Accuracy solve_both(const std::string& sensor) const {
     const nlohmann::json truth = control("truth " + index());
     Accuracy a;
-    sim::Rng rng(7);
     for (const std::string method : {"shimmer", "best"}) {
+      sim::Rng rng(7);  // the same test directions for both methods
       const nlohmann::json response = call("calibration.solve", {{"sensor", sensor}, {"method", method}});
       if (!response.contains("result")) {
         EXPECT_NE(method, "shimmer") << sensor << ": " << response.dump().substr(0, 600);
@@ -160,7 +158,10 @@ class CalibrationScript {
         err = sim::gyro_errors(*est, tru, 200, rng).scale_rms_pct;
       } else {
         const bool local = r["solution"]["output_unit"] == "local";
-        err = sim::vector_errors(*est, tru, 1.0, 200, rng, local).norm_pct.rms;
+        // Accelerometers over orientations of gravity (their figures are % of g; at 1 m/s²
+        // offset errors would count ten times); a magnetometer at unit field.
+        const double magnitude = sensor == "lnAccel" || sensor == "wrAccel" ? kStandardGravity : 1.0;
+        err = sim::vector_errors(*est, tru, magnitude, 200, rng, local).norm_pct.rms;
       }
       (method == "shimmer" ? a.shimmer : a.best) = err;
     }
