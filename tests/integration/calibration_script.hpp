@@ -32,9 +32,10 @@ struct Accuracy {
 
 // The best method at least as good as the Shimmer method, every sensor. On six exact faces the
 // accelerometers' best is the Ferraris solution to first order (tests/unit BestAccel
-// SixExactFaces...: within 1 % of it); with a face run's stills added (wrAccel after
-// lnAccel) it is a different estimate, better on average (0.0068 against 0.0081 % of g over
-// 100 seeds) and within 1.5 times in every one of 300 (docs/calibration.md "Six exact faces").
+// SixExactFaces...: RMS over seeds within 1 %, every seed within 5 % + 0.002 %); with a face
+// run's stills added (wrAccel after lnAccel) it is a different estimate, better on average
+// (0.0068 against 0.0081 % of g over 100 seeds) and within 1.5 times of Shimmer in each of 300
+// (docs/calibration.md "Six exact faces"). The floor is the noise level of a six-face figure.
 inline void expect_best_at_least_as_good(const std::string& sensor, const Accuracy& a, double floor_pct) {
   EXPECT_TRUE(a.best_error.empty()) << sensor << ": " << a.best_error;
   EXPECT_TRUE(a.best_at_least_as_good(floor_pct)) << sensor << ": best " << a.best << " % vs Shimmer " << a.shimmer;
