@@ -2,7 +2,6 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
-#include <Eigen/SVD>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -86,9 +85,9 @@ void pool_noise(std::vector<Pose>& poses) {
 // Normalised symmetric cross terms xy, xz, yz of the left polar factor P of A (A = P U): the
 // non-orthogonality of the calibrated axes, independent of their rotation.
 Vec3 cross_terms(const Mat3& a) {
-  Eigen::JacobiSVD<Mat3> svd(a, Eigen::ComputeFullU);
-  const Mat3 w = svd.matrixU();
-  const Mat3 p = w * svd.singularValues().asDiagonal() * w.transpose();
+  // P = (A Aᵀ)^½. The iterative solver, not computeDirect: A is near a multiple of the
+  // identity, where the closed form loses the digits the forward differences below need.
+  const Mat3 p = Eigen::SelfAdjointEigenSolver<Mat3>(a * a.transpose()).operatorSqrt();
   return Vec3(p(0, 1) / std::sqrt(p(0, 0) * p(1, 1)), p(0, 2) / std::sqrt(p(0, 0) * p(2, 2)),
               p(1, 2) / std::sqrt(p(1, 1) * p(2, 2)));
 }

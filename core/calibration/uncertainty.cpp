@@ -60,16 +60,42 @@ Eigen::Matrix<double, 3, 15> calibrated_value_jacobian(const CalibrationParamete
   return j;
 }
 
+CalibratedValueCovariance::CalibratedValueCovariance(const CalibrationParameters& p, const ParameterCovariance& cov)
+    : p_(p), cov_(cov), gain_inverse_(p.gain_matrix().inverse()) {}
+
+Mat3 CalibratedValueCovariance::at(const Vec3& x) const {
+  // Row i of S: 1 at δb_i, (R x)_i at δK_i, K_i x_k at δR_ik (columns in pack() order).
+  const Vec3 rx = p_.alignment * x;
+  int col[3][5];
+  double w[3][5];
+  for (int i = 0; i < 3; ++i) {
+    const int c[5] = {i, 3 + i, 6 + 3 * i, 7 + 3 * i, 8 + 3 * i};
+    const double v[5] = {1.0, rx[i], p_.sensitivity[i] * x[0], p_.sensitivity[i] * x[1], p_.sensitivity[i] * x[2]};
+    for (int a = 0; a < 5; ++a) {
+      col[i][a] = c[a];
+      w[i][a] = v[a];
+    }
+  }
+  Mat3 q;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j <= i; ++j) {
+      double sum = 0;
+      for (int a = 0; a < 5; ++a) {
+        double row = 0;
+        for (int b = 0; b < 5; ++b) row += cov_(col[i][a], col[j][b]) * w[j][b];
+        sum += w[i][a] * row;
+      }
+      q(i, j) = q(j, i) = sum;
+    }
+  return gain_inverse_ * q * gain_inverse_.transpose();
+}
+
 PredictedVectorErrors predict_vector_errors(const CalibrationParameters& p, const ParameterCovariance& cov,
                                             double magnitude, std::span<const Vec3> unit_directions) {
   double norm_sq = 0, dir_sq = 0;
+  const CalibratedValueCovariance value_cov(p, cov);
   for (const Vec3& d : unit_directions) {
-    const Vec3 x = d * magnitude;
-    const Eigen::Matrix<double, 3, 15> j = calibrated_value_jacobian(p, x);
-    // Covariance of δc. lazyProduct: at these small fixed sizes Eigen's blocked GEMM path
-    // costs several times the plain coefficient loops.
-    const Eigen::Matrix<double, 3, 15> jc = j.lazyProduct(cov);
-    const Mat3 cc = jc.lazyProduct(j.transpose());
+    const Mat3 cc = value_cov.at(d * magnitude);
     const double radial = d.dot(cc * d);
     norm_sq += radial / (magnitude * magnitude);
     dir_sq += std::max(0.0, cc.trace() - radial) / (magnitude * magnitude);
@@ -100,6 +126,7 @@ double predict_heading_error_deg(const CalibrationParameters& p, const Parameter
   const double sin_dip = std::sin(dip_deg * kRadPerDeg);
   double sum = 0;
   int n = 0;
+  const CalibratedValueCovariance value_cov(p, cov);
   for (const Vec3& up : fibonacci_sphere(64)) {
     const Vec3 ref = std::abs(up.x()) < 0.9 ? Vec3::UnitX() : Vec3::UnitY();
     const Vec3 e1 = up.cross(ref).normalized();
@@ -109,9 +136,7 @@ double predict_heading_error_deg(const CalibrationParameters& p, const Parameter
       const Vec3 north = std::cos(a) * e1 + std::sin(a) * e2;
       const Vec3 east = north.cross(up);
       const Vec3 x = (north * cos_dip - up * sin_dip) * field;
-      const Eigen::Matrix<double, 3, 15> j = calibrated_value_jacobian(p, x);
-      const Eigen::Matrix<double, 1, 15> je = east.transpose() * j;
-      sum += (je * cov * je.transpose())(0, 0) / (field * cos_dip * field * cos_dip);
+      sum += east.dot(value_cov.at(x) * east) / (field * cos_dip * field * cos_dip);
       ++n;
     }
   }

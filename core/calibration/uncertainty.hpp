@@ -45,6 +45,20 @@ std::vector<Vec3> fibonacci_sphere(int n);
 // parameters deviate from `p` by δp: δc = J δp. J is 3x15 (row order of pack()).
 Eigen::Matrix<double, 3, 15> calibrated_value_jacobian(const CalibrationParameters& p, const Vec3& x);
 
+// Cov(δc) = J cov Jᵀ for that J, for many x. J = -M⁻¹ S(x) where each row of S has five
+// non-zeros (offset, gain, three alignment terms), so Cov(δc) = M⁻¹ (S cov Sᵀ) M⁻ᵀ costs a
+// fifth of the dense product; the predicted figures evaluate it for hundreds of vectors.
+class CalibratedValueCovariance {
+ public:
+  CalibratedValueCovariance(const CalibrationParameters& p, const ParameterCovariance& cov);
+  Mat3 at(const Vec3& x) const;
+
+ private:
+  const CalibrationParameters& p_;
+  const ParameterCovariance& cov_;
+  Mat3 gain_inverse_;
+};
+
 struct PredictedVectorErrors {
   double norm_rms_pct = 0;       // RMS over test vectors of the SD of (|c| - |x|) / |x|
   double direction_rms_deg = 0;  // RMS of the SD of the angle between c and x

@@ -220,5 +220,25 @@ TEST(Uncertainty, PackUnpackAndPredictedErrorsMatchPerturbedParameters) {
   EXPECT_NEAR(u.alignment_sd(2, 1), 0.003, 1e-12);
 }
 
+TEST(Uncertainty, SparseValueCovarianceEqualsTheJacobianProduct) {
+  // CalibratedValueCovariance is J cov Jᵀ computed from J's sparsity; it must be that product.
+  sim::Rng rng(11);
+  CalibrationParameters p;
+  p.offset = Vec3(2047.0, 2030.0, 2071.0);
+  p.sensitivity = Vec3(83.1, 82.4, 84.0);
+  p.alignment << 0.99, 0.02, -0.05, -0.01, 0.998, 0.03, 0.04, -0.02, 0.997;
+  Eigen::Matrix<double, 15, 15> a;
+  for (int i = 0; i < 15; ++i)
+    for (int j = 0; j < 15; ++j) a(i, j) = rng.normal();
+  const ParameterCovariance cov = a * a.transpose() * 1e-4;
+  const CalibratedValueCovariance fast(p, cov);
+  for (const Vec3& d : fibonacci_sphere(20)) {
+    const Vec3 x = d * kStandardGravity;
+    const Eigen::Matrix<double, 3, 15> j = calibrated_value_jacobian(p, x);
+    const Mat3 dense = j * cov * j.transpose();
+    EXPECT_LT((fast.at(x) - dense).norm(), 1e-12 * dense.norm()) << x.transpose();
+  }
+}
+
 }  // namespace
 }  // namespace shimmercal::calibration
