@@ -17,6 +17,21 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
 endif()
 
+# Debug information in the product's code (RelWithDebInfo and Debug): "full" (-g, the build
+# type's default), "lines" (-g1: function names and line tables, so gdb backtraces and
+# addr2line still work, but no local variables) or "none". Full -g makes GCC track variables
+# through the optimiser, about a quarter of the product's compile CPU; the CI build
+# (scripts/test) uses "lines". Test code has its own switch (SHIMMERCAL_TEST_DEBUG_INFO).
+set(SHIMMERCAL_DEBUG_INFO full CACHE STRING "Debug information in product code: full, lines or none")
+set_property(CACHE SHIMMERCAL_DEBUG_INFO PROPERTY STRINGS full lines none)
+if(SHIMMERCAL_DEBUG_INFO STREQUAL "lines")
+  add_compile_options(-g1)
+elseif(SHIMMERCAL_DEBUG_INFO STREQUAL "none")
+  add_compile_options(-g0)
+elseif(NOT SHIMMERCAL_DEBUG_INFO STREQUAL "full")
+  message(FATAL_ERROR "SHIMMERCAL_DEBUG_INFO must be full, lines or none, not '${SHIMMERCAL_DEBUG_INFO}'")
+endif()
+
 add_library(shimmercal_warnings INTERFACE)
 target_compile_options(shimmercal_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
   -Wnon-virtual-dtor -Woverloaded-virtual -Wcast-align -Wformat=2 -Wimplicit-fallthrough)
