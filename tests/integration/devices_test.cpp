@@ -375,7 +375,11 @@ TEST(DeviceConnection, ConfigureWhileStreamingPausesAndResumes) {
     std::this_thread::sleep_for(1s);
     EXPECT_GT(sink->samples() - before, 200u);  // 256 Hz now
     EXPECT_NEAR(sink->rate_hz(), 256, 0.5);
-    EXPECT_EQ(sink->irregular(), 0u);
+    auto s = d.manager->get(rec->id);
+    ASSERT_TRUE(s);
+    EXPECT_EQ(sink->irregular(), 0u) << "lost " << sink->lost() << ", lost packets " << s->counters.lost_packets
+                                     << ", garbage bytes " << s->counters.garbage_bytes << ", CRC errors "
+                                     << s->counters.crc_errors;
     EXPECT_EQ(c->counters.nacks, 0u);
   }
 }
