@@ -164,24 +164,30 @@ TEST(BestAccel, SixFacesOnlyFallBackGracefullyAndBeatTheShimmerMethod) {
   }
 }
 
+// Every accelerometer of both hardware generations, for the six-exact-face comparisons.
+struct AccelCase {
+  const char* name;
+  sensors::Hardware hardware;
+  SensorKind sensor;
+};
+constexpr AccelCase kEveryAccelerometer[] = {{"Shimmer3 lnAccel", sensors::Hardware::Shimmer3, SensorKind::LnAccel},
+                                             {"Shimmer3 wrAccel", sensors::Hardware::Shimmer3, SensorKind::WrAccel},
+                                             {"Shimmer2r lnAccel", sensors::Hardware::Shimmer2r, SensorKind::LnAccel}};
+
+ImuModel model_of(const AccelCase& c, uint64_t seed) {
+  return c.hardware == sensors::Hardware::Shimmer3 ? sim::make_shimmer3_model(seed) : sim::make_shimmer2r_model(seed);
+}
+
 // Faces placed exactly and nothing else: the least-squares estimate given the known faces is the
 // Ferraris solution, so the best method must do at least as well as the Shimmer method, on
 // every accelerometer of both hardware generations.
 TEST(BestAccel, PerfectlyPlacedSixFacesAreAtLeastAsGoodAsTheShimmerMethod) {
   constexpr int kCleanTrials = 20;
-  struct Case {
-    const char* name;
-    sensors::Hardware hardware;
-    SensorKind sensor;
-  };
-  for (const Case& c : {Case{"Shimmer3 lnAccel", sensors::Hardware::Shimmer3, SensorKind::LnAccel},
-                        Case{"Shimmer3 wrAccel", sensors::Hardware::Shimmer3, SensorKind::WrAccel},
-                        Case{"Shimmer2r lnAccel", sensors::Hardware::Shimmer2r, SensorKind::LnAccel}}) {
+  for (const AccelCase& c : kEveryAccelerometer) {
     std::vector<double> best, shimmer;
     for (int i = 0; i < kCleanTrials; ++i) {
       const uint64_t seed = 7000 + uint64_t(i);
-      ImuModel model = c.hardware == sensors::Hardware::Shimmer3 ? sim::make_shimmer3_model(seed)
-                                                                 : sim::make_shimmer2r_model(seed);
+      ImuModel model = model_of(c, seed);
       ScenarioBuilder b(model, sim::device_info_for(model, c.hardware, 51.2), c.sensor, seed * 3 + 1);
       for (Face f : kAllFaces) b.face(f, 0.0);
       const auto truth = *model.truth(c.sensor);
@@ -213,21 +219,13 @@ TEST(BestAccel, PerfectlyPlacedSixFacesAreAtLeastAsGoodAsTheShimmerMethod) {
 // error) and the faces' own scatter weighted them (p95 1.15 times).
 TEST(BestAccel, SixExactFacesAsCapturedAreNeverWorseThanTheShimmerMethod) {
   constexpr int kSeeds = 60;
-  struct Case {
-    const char* name;
-    sensors::Hardware hardware;
-    SensorKind sensor;
-  };
-  for (const Case& c : {Case{"Shimmer3 lnAccel", sensors::Hardware::Shimmer3, SensorKind::LnAccel},
-                        Case{"Shimmer3 wrAccel", sensors::Hardware::Shimmer3, SensorKind::WrAccel},
-                        Case{"Shimmer2r lnAccel", sensors::Hardware::Shimmer2r, SensorKind::LnAccel}}) {
+  for (const AccelCase& c : kEveryAccelerometer) {
     for (const double magnitude_mps2 : {kStandardGravity, 1.0}) {
       std::vector<double> ratio;
       double best_ss = 0, shimmer_ss = 0;
       for (int i = 0; i < kSeeds; ++i) {
         const uint64_t seed = 9000 + uint64_t(i);
-        ImuModel model = c.hardware == sensors::Hardware::Shimmer3 ? sim::make_shimmer3_model(seed)
-                                                                   : sim::make_shimmer2r_model(seed);
+        ImuModel model = model_of(c, seed);
         ScenarioBuilder b(model, sim::device_info_for(model, c.hardware, 51.2), c.sensor, seed * 5 + 3);
         for (Face f : kAllFaces) b.face(f, 0.0, 2.0);
         const auto truth = *model.truth(c.sensor);
