@@ -291,7 +291,7 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
 
   void emit(const api::DeviceEvent& e) {
     if (on_event) on_event(e);
-    for (const auto& [id, sink] : *sinks.current()) sink->on_device_event(e);
+    sinks.for_each([&e](api::SampleSink& sink) { sink.on_device_event(e); });
   }
 
   api::DeviceCounters counters() const {
@@ -487,7 +487,7 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
     b.ticks = batch_ticks;
     b.raw = batch_raw;
     b.lost_before = batch_lost;
-    for (const auto& [id, sink] : *sinks.current()) sink->on_samples(b);
+    sinks.for_each([&b](api::SampleSink& sink) { sink.on_samples(b); });
     batch_ticks.clear();
     batch_raw.clear();
     batch_lost = 0;

@@ -68,7 +68,7 @@ struct DeviceManager::State : std::enable_shared_from_this<State> {
   SubscriberList<api::DeviceEventListener> listeners;
 
   void emit(const api::DeviceEvent& e) {
-    for (const auto& [id, l] : *listeners.current()) l->on_device_event(e);
+    listeners.for_each([&e](api::DeviceEventListener& l) { l.on_device_event(e); });
   }
 
   void emit_registry(api::DeviceEventType type, const std::string& device, std::string reason) {
