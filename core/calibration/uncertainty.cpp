@@ -2,6 +2,7 @@
 
 #include <Eigen/LU>
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 namespace shimmercal::calibration {
@@ -66,15 +67,12 @@ CalibratedValueCovariance::CalibratedValueCovariance(const CalibrationParameters
 Mat3 CalibratedValueCovariance::at(const Vec3& x) const {
   // Row i of S: 1 at δb_i, (R x)_i at δK_i, K_i x_k at δR_ik (columns in pack() order).
   const Vec3 rx = p_.alignment * x;
-  int col[3][5];
-  double w[3][5];
+  std::array<std::array<int, 5>, 3> col;
+  std::array<std::array<double, 5>, 3> w;
   for (int i = 0; i < 3; ++i) {
-    const int c[5] = {i, 3 + i, 6 + 3 * i, 7 + 3 * i, 8 + 3 * i};
-    const double v[5] = {1.0, rx[i], p_.sensitivity[i] * x[0], p_.sensitivity[i] * x[1], p_.sensitivity[i] * x[2]};
-    for (int a = 0; a < 5; ++a) {
-      col[i][a] = c[a];
-      w[i][a] = v[a];
-    }
+    const double k = p_.sensitivity[i];
+    col[i] = {i, 3 + i, 6 + 3 * i, 7 + 3 * i, 8 + 3 * i};
+    w[i] = {1.0, rx[i], k * x[0], k * x[1], k * x[2]};
   }
   Mat3 q;
   for (int i = 0; i < 3; ++i)

@@ -12,7 +12,6 @@
 #include <memory>
 #include <optional>
 #include <string>
-#include <type_traits>
 #include <utility>
 
 #include "daemon/links/link.hpp"
@@ -21,9 +20,11 @@ namespace shimmercal::links::detail {
 
 using OpenHandler = boost::asio::any_completion_handler<OpenSignature>;
 
+// A socket's protocol (what assign() needs back after release()); descriptors have none.
+struct NoProtocol {};
 template <class Stream>
 struct ProtocolOf {
-  using type = void;
+  using type = NoProtocol;
 };
 template <class Stream>
   requires requires { typename Stream::protocol_type; }
@@ -107,9 +108,7 @@ class StreamLink : public Link {
     boost::asio::post(stream_.get_executor(), boost::asio::append(std::move(handler), ec, std::size_t{0}));
   }
 
-  struct NoProtocol {};
-  using Protocol = std::conditional_t<kIsSocket, typename ProtocolOf<Stream>::type, NoProtocol>;
-  std::optional<Protocol> protocol_;  // what release() forgets and assign() needs
+  std::optional<typename ProtocolOf<Stream>::type> protocol_;  // what release() forgets and assign() needs
   int unwatched_fd_ = -1;
 };
 
