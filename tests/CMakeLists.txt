@@ -44,6 +44,7 @@ if(SHIMMERCAL_BENCHMARKS)
 endif()
 
 add_subdirectory(integration)
+add_subdirectory(web)
 
 if(SHIMMERCAL_FUZZ)
   add_subdirectory(fuzz)
