@@ -1,0 +1,6 @@
+// The mag procedure (being built): see the contract in sensor.js.
+import { h } from '../dom.js';
+export function mount(el) {
+  el.append(h('p', { class: 'note' }, 'The mag steps are being built.'));
+  return {};
+}
