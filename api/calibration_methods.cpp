@@ -103,6 +103,13 @@ Result<json> parameters_document(const DeviceSnapshot& snap, const std::vector<A
       if (!spec) return spec.error();
       code = (*spec)->code;
     }
+    if (!chip->find_code(code)) {
+      return make_error("invalidRange",
+                        fmt::format("{} reports range code {} for the {} ({}), which that chip does not have",
+                                    snap.record.id, code, sensors::sensor_display_name(sensor),
+                                    sensors::chip_name(chip->chip)),
+                        fmt::format("set the range with device.configure; the chip has {}", chip->allowed_ranges()));
+    }
     const auto* on_device = stored(snap, sensor, code);
     const AppParameters* in_app = nullptr;
     for (const auto& a : app)

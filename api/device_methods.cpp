@@ -197,6 +197,8 @@ Schema snapshot_schema() {
                             required_field("reason", Schema::string().describe("why it is in this state")),
                             required_field("counters", Schema::object({}).allow_other_fields()),
                             optional_field("lease", Schema::object({}).allow_other_fields().describe("null when free")),
+                            optional_field("range_options", Schema::object({}).allow_other_fields().describe(
+                                                                "per sensor, every range its chip has: {code, full_scale, unit, label}")),
                         })
       .allow_other_fields()
       .describe("identity, configuration, ranges, chips, firmware, stored parameters with their source, counters");
@@ -268,6 +270,7 @@ json snapshot_json(const DeviceSnapshot& s) {
     }
     json chips = json::object();
     json ranges = json::object();
+    json range_options = json::object();
     for (const auto k : sensors::kAllSensorKinds) {
       const auto chip = d.chips.of(k);
       if (!chip) continue;
@@ -275,9 +278,16 @@ json snapshot_json(const DeviceSnapshot& s) {
       if (const auto code = s.ranges[static_cast<std::size_t>(k)]) {
         ranges[std::string(sensors::sensor_api_name(k))] = range_json(k, chip, *code);
       }
+      // Every range the chip has, so a client can offer the choice without a table of its own.
+      if (const auto* sc = sensors::find_sensor_chip(k, *chip)) {
+        json options = json::array();
+        for (const auto& r : sc->ranges) options.push_back(range_json(k, chip, r.code));
+        range_options[std::string(sensors::sensor_api_name(k))] = std::move(options);
+      }
     }
     j["chips"] = std::move(chips);
     j["ranges"] = std::move(ranges);
+    j["range_options"] = std::move(range_options);
     const auto& c = d.capabilities;
     j["capabilities"] = {{"crc", c.crc},
                          {"three_byte_timestamp", c.three_byte_timestamp},

@@ -107,7 +107,14 @@ Result<void> DeviceModel::apply_inquiry(const Inquiry& inquiry) {
   inquiry_ = inquiry;
   for (SensorKind s : sensors::kAllSensorKinds) {
     if (!description_.has(s)) continue;
-    if (auto r = inquiry.range_of(s)) range_[index(s)] = *r;
+    auto r = inquiry.range_of(s);
+    if (!r) continue;
+    // A chip with one fixed range ignores the configuration byte (the LSM303AHTR
+    // magnetometer: ±49.152 Ga whatever the gain byte, which firmware leaves at the
+    // LSM303DLHC default 1): the range is the chip's only one.
+    const sensors::SensorChip* table = sensors::find_sensor_chip(s, *description_.chips.of(s));
+    if (table && table->ranges.size() == 1) r = table->ranges.front().code;
+    range_[index(s)] = *r;
   }
   return {};
 }

@@ -411,5 +411,28 @@ TEST(ShimmerCrc, TableFormEqualsTheFirmwareUpdate) {
   }
 }
 
+
+TEST(Inquiry, AFixedRangeChipHasItsOnlyRangeWhateverTheConfigByte) {
+  // New-IMU Shimmer3 (SR31 rev 6): the LSM303AHTR magnetometer has one range, code 0, but the
+  // firmware leaves the gain bits at the LSM303DLHC default 1; the model must not report a
+  // range the chip does not have (params.get then found no table entry for it).
+  const auto d = DeviceDescription::identify(Hardware::Shimmer3, FirmwareVersion{3, 0, 16, 0},
+                                             sensors::DaughterCard{31, 6, 0});
+  ASSERT_EQ(d.chips.of(SensorKind::Mag), Chip::LSM303AHTR);
+  Shimmer3Config c;
+  c.mag_range = 1;
+  c.gyro_range = 1;
+  const auto cfg = c.encode();
+  const Bytes payload = {0x80, 0x02, cfg[0], cfg[1], cfg[2], cfg[3], 3, 1, 0x07, 0x08, 0x09};  // mag X Y Z
+  auto q = parse_inquiry(payload, d.hardware, d.chips, d.timestamp_bytes());
+  ASSERT_TRUE(q.ok()) << q.error().message;
+  EXPECT_EQ(q->range_of(SensorKind::Mag), 1);  // what the device said
+  DeviceModel model(d);
+  ASSERT_TRUE(model.apply_inquiry(*q).ok());
+  EXPECT_EQ(model.range_of(SensorKind::Mag), 0);  // what the chip has
+  EXPECT_EQ(model.range_of(SensorKind::Gyro), 1);  // ranged chips keep theirs
+  EXPECT_TRUE(model.calibration(SensorKind::Mag).ok());
+}
+
 }  // namespace
 }  // namespace shimmercal::protocol
