@@ -3,6 +3,7 @@
 // artefacts (screenshots) written where CTest can keep them. Everything is bounded in time.
 import { spawn } from 'node:child_process';
 import { mkdtempSync, rmSync, mkdirSync, readFileSync, existsSync, copyFileSync } from 'node:fs';
+import http from 'node:http';
 import net from 'node:net';
 import os from 'node:os';
 import path from 'node:path';
@@ -138,6 +139,33 @@ export class Daemon {
       throw e;
     }
     return body.result;
+  }
+
+  // JSON-RPC over an HTTP connection of its own, closed after the reply, so a lease the call
+  // takes ends with it (rpc() goes through fetch's keep-alive pool, whose idle connection
+  // keeps holding the device, and the next call may then get deviceBusy). Resolves with the
+  // whole response ({result} or {error}).
+  rpcOnce(method, params = {}, { timeoutMs = 150000 } = {}) {
+    const body = JSON.stringify({ jsonrpc: '2.0', id: 1, method, params });
+    const headers = { 'Content-Type': 'application/json', 'Content-Length': Buffer.byteLength(body), Connection: 'close' };
+    if (this.opts.token) headers.Authorization = `Bearer ${this.opts.token}`;
+    return new Promise((resolve, reject) => {
+      const req = http.request({ host: '127.0.0.1', port: this.port, path: '/rpc', method: 'POST', agent: false, headers, timeout: timeoutMs }, (res) => {
+        let data = '';
+        res.setEncoding('utf8');
+        res.on('data', (chunk) => { data += chunk; });
+        res.on('end', () => {
+          try {
+            resolve(JSON.parse(data));
+          } catch (e) {
+            reject(new Error(`${method}: the reply is not JSON (${e.message})`));
+          }
+        });
+      });
+      req.on('timeout', () => req.destroy(new Error(`${method} got no reply within ${timeoutMs} ms`)));
+      req.on('error', reject);
+      req.end(body);
+    });
   }
 
   // SIGTERM and wait; SIGKILL after 15 s.
