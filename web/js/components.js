@@ -72,3 +72,9 @@ export function figure(label, value, unit = '', attrs = {}) {
   return h('div', { class: 'figure', ...attrs }, h('span', { class: 'figure-label' }, label),
     h('span', { class: 'figure-value' }, value, unit ? h('span', { class: 'figure-unit' }, ` ${unit}`) : null));
 }
+
+// A device as people name it, with its id (names of emulated or factory-fresh devices repeat).
+export function deviceLabel(device, id = device?.id) {
+  const name = device?.name || id;
+  return h('span', { class: 'device-label' }, name, name !== id ? h('span', { class: 'id' }, ` ${id}`) : null);
+}

@@ -28,11 +28,17 @@ function sensorRows(device, appParams, history) {
     const app = appParams?.sensors?.find((p) => p.sensor === sensor);
     const last = history?.find((e) => e.sensor === sensor && !e.quality?.error);
     const differs = app?.differs_from_device;
+    // What the device holds at the current range: its own calibration or the datasheet values.
+    const range = device.ranges?.[sensor]?.code;
+    const stored = (device.calibration || []).find((c) => c.sensor === sensor && c.range?.code === range);
+    const onDevice = stored?.source === 'stored';
     rows.push(h('tr', { 'data-sensor': sensor },
       h('th', { scope: 'row' }, SENSOR_SHORT[sensor]),
-      h('td', {}, last ? h('span', { class: 'badge done' }, '✓ calibrated') : h('span', { class: 'badge none' }, 'not calibrated')),
-      h('td', {}, last ? `${ago(last.created_at) || when(last.created_at)}, ${last.method}` : '–'),
-      h('td', {}, differs ? h('span', { class: 'badge differs', title: 'the application holds parameters that are not on the device yet' }, '≠ not on device') : app ? 'on device' : '–')));
+      h('td', {}, last ? h('span', { class: 'badge done' }, '✓ calibrated')
+        : onDevice ? h('span', { class: 'badge stored', title: 'the device holds calibration parameters for this range' }, 'stored on device')
+          : h('span', { class: 'badge none' }, 'datasheet values')),
+      h('td', {}, last ? `${ago(last.created_at) || when(last.created_at)}, ${last.method}` : stored?.calibrated_at ? when(stored.calibrated_at) : '–'),
+      h('td', {}, differs ? h('span', { class: 'badge differs', title: 'the application holds parameters that are not on the device yet' }, '≠ not written to device') : app ? 'same as device' : '–')));
   }
   return rows;
 }
@@ -45,7 +51,7 @@ function card(app, device) {
   const name = device.name || device.bt_name || device.id;
   const lease = device.lease;
   const leaseText = !lease ? 'free' : app.heldByMe(device) ? 'this browser' : `another client (${lease.peer || lease.client_id})`;
-  const chips = device.chips ? Object.entries(device.chips).map(([s, c]) => `${SENSOR_SHORT[s] || s}: ${typeof c === 'string' ? c : c.name || JSON.stringify(c)}`).join(', ') : '';
+  const chips = device.chips ? SENSORS.filter((s) => device.chips[s]).map((s) => `${SENSOR_SHORT[s]}: ${device.chips[s]}`).join(', ') : '';
   const connected = device.state === 'connected' || device.state === 'streaming';
 
   const connectBtn = h('button', { type: 'button', class: connected ? '' : 'primary', 'data-action': connected ? 'disconnect' : 'connect',
@@ -65,7 +71,7 @@ function card(app, device) {
     });
   });
 
-  const checkbox = h('input', { type: 'checkbox', id: `sel-${device.id}`, checked: selected, disabled: !device.hardware,
+  const checkbox = h('input', { type: 'checkbox', id: `sel-${device.id}`, checked: selected,
     onchange: (ev) => {
       if (ev.target.checked) state.selection.add(device.id);
       else state.selection.delete(device.id);
@@ -91,7 +97,7 @@ function card(app, device) {
       h('dt', {}, 'Link'), h('dd', {}, device.uri)),
     device.hardware ? h('table', { class: 'sensor-table' },
       h('caption', { class: 'visually-hidden' }, `Calibration of ${name}`),
-      h('thead', {}, h('tr', {}, h('th', {}, 'Sensor'), h('th', {}, 'Status'), h('th', {}, 'Last run'), h('th', {}, 'Parameters'))),
+      h('thead', {}, h('tr', {}, h('th', {}, 'Sensor'), h('th', {}, 'Status'), h('th', {}, 'Last run'), h('th', {}, 'App vs device'))),
       h('tbody', {}, sensorRows(device, appParams, history))) : null,
     h('div', { class: 'actions' }, connectBtn,
       h('a', { class: 'button', href: href({ view: 'device', device: device.id }) }, 'Calibrate…'),
