@@ -51,6 +51,7 @@ export class RpcClient extends EventTarget {
 
   setToken(token) {
     this.token = token || null;
+    this.stopped = false;
     this.reconnectNow();
   }
 
@@ -83,8 +84,12 @@ export class RpcClient extends EventTarget {
       return;
     }
     this.ws = ws;
+    this.opened = false;
     this.setStatus({ status: this.status.attempt > 0 ? 'reconnecting' : 'connecting', message: '' });
-    ws.onopen = () => this.onOpen();
+    ws.onopen = () => {
+      this.opened = true;
+      this.onOpen();
+    };
     ws.onmessage = (m) => this.onMessage(m.data);
     ws.onclose = (ev) => this.onClose(ev);
   }
@@ -118,8 +123,27 @@ export class RpcClient extends EventTarget {
     for (const sub of this.subscriptions) sub.id = null;
     this.failPending('the connection to the daemon was lost');
     if (this.stopped) return;
+    if (!this.opened && this.token) {
+      // A daemon that refuses the token refuses the upgrade (401), which a page cannot see:
+      // if the daemon is up, the token was the reason.
+      this.tokenRefused().then((refused) => {
+        if (!refused) return this.scheduleRetry('');
+        this.stopped = true;
+        this.setStatus({ status: 'signin', message: 'the daemon refused this token' });
+      });
+      return;
+    }
     const why = ev.code === 1008 && ev.reason ? ev.reason : ev.code === 1001 ? 'the daemon is restarting' : '';
     this.scheduleRetry(why);
+  }
+
+  async tokenRefused() {
+    try {
+      const r = await fetch(this.url.replace(/^ws(s?):/, 'http$1:').replace(/\/ws$/, '/healthz'), { cache: 'no-store' });
+      return r.ok;
+    } catch {
+      return false;
+    }
   }
 
   scheduleRetry(message) {
