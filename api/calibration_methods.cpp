@@ -22,9 +22,17 @@ Schema sensor_schema() {
 }
 Schema step_schema() {
   std::vector<std::string> names(std::begin(calibration::kStepNames), std::end(calibration::kStepNames));
+  names.emplace_back(calibration::kAnyFaceStep);
   return Schema::string().one_of(std::move(names)).describe(
-      "x+ x- y+ y- z+ z- pose (accelerometers), stationary rotate-x rotate-y rotate-z multi-pose (gyro), "
+      "x+ x- y+ y- z+ z- pose face (accelerometers), stationary rotate-x rotate-y rotate-z multi-pose (gyro), "
       "rotate-xyz pose (mag)");
+}
+Schema faces_schema() {
+  std::vector<std::string> names;
+  for (const auto f : calibration::kAllFaces) names.emplace_back(calibration::face_name(f));
+  return Schema::array(Schema::string().one_of(std::move(names)))
+      .max_items(6)
+      .describe("step face: the faces it accepts (absent or empty: any face)");
 }
 Schema document() { return Schema::object({}).allow_other_fields(); }
 
@@ -226,9 +234,18 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
           "{step, completed: true, summary}; a failure is the error of the step (wrongFace naming the face up, "
           "deviceMoved, linkLost, ...). With wait=false the reply comes at once and the outcome arrives as an "
           "event. Rotations (rotate-x|y|z, multi-pose, rotate-xyz) reply {step, completed: false, instruction}; "
-          "they end with calibration.endStep or by themselves (stepCompleted event).",
+          "they end with calibration.endStep or by themselves (stepCompleted event). Step `face` (accelerometers) "
+          "captures whichever face is up, or one of `faces`: it waits until the device lies still within 30 deg "
+          "of a case axis whose face it accepts, captures it as the named step would and records it under the "
+          "face's name, so the reply (and the stepCompleted event) has `step` the face captured (x+ .. z-) and "
+          "`requested: \"face\"`; its stepStarted and stepProgress events say step face, with the face up in "
+          "live.face_up. A device lying between faces, or on a face not in `faces`, keeps it waiting (the "
+          "progress message says so) until the settle timeout of 30 s: deviceMoved, or wrongFace when it lay "
+          "still on a face not accepted. A face in `faces` that was captured before is captured again (a repeat "
+          "replaces it, as for the named step); for \"any face not captured yet\" give the run's pending_steps.",
       .params = with({
           required_field("step", step_schema()),
+          optional_field("faces", faces_schema()),
           optional_field("wait", Schema::boolean().describe("static steps: reply when the step ends"), true),
           optional_field("timeout_s",
                          Schema::number().minimum(1).maximum(3600).describe(
@@ -243,8 +260,18 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
       .handler =
           [&calibration](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
             StepWait wait{p["wait"].get<bool>(), p["timeout_s"].get<double>()};
-            calibration.begin_step(p["device"].get<std::string>(), sensor_of(p), p["step"].get<std::string>(), wait,
-                                   caller_of(client), [respond](Result<json> r) { reply(respond, std::move(r)); });
+            StepRequest request{p["step"].get<std::string>(), {}};
+            if (p.contains("faces")) {
+              for (const auto& f : p["faces"]) request.faces.push_back(*calibration::parse_face(f.get<std::string>()));
+              if (!request.faces.empty() && request.step != calibration::kAnyFaceStep) {
+                return respond.error(Error{"invalidParams",
+                                           fmt::format("params.faces: only step {} takes faces, not {}",
+                                                       calibration::kAnyFaceStep, request.step),
+                                           "leave faces out, or begin step face"});
+              }
+            }
+            calibration.begin_step(p["device"].get<std::string>(), sensor_of(p), request, wait, caller_of(client),
+                                   [respond](Result<json> r) { reply(respond, std::move(r)); });
           },
   });
   table.add(MethodSpec{

@@ -17,6 +17,7 @@
 
 #include "api/device_service.hpp"
 #include "core/calibration/parameters.hpp"
+#include "core/calibration/run.hpp"
 #include "core/calibration/solution.hpp"
 
 namespace shimmercal::api {
@@ -26,6 +27,12 @@ namespace shimmercal::api {
 struct StepWait {
   bool wait = true;
   double timeout_s = 120;
+};
+
+// The step calibration.beginStep asks for.
+struct StepRequest {
+  std::string step;
+  std::vector<calibration::Face> faces;  // step "face": the faces it accepts (empty: any)
 };
 
 // Parameters held by the application for one sensor at one range (the manual's "in
@@ -51,7 +58,8 @@ class CalibrationService {
   // starts streaming when the device is connected but not streaming. Replies with the status.
   virtual void start(const std::string& device, SensorKind sensor, const Caller& caller, Reply done) = 0;
   // calibration.beginStep: static steps reply when they end (see StepWait), rotations at once.
-  virtual void begin_step(const std::string& device, SensorKind sensor, const std::string& step, StepWait wait,
+  // "face" replies with the face captured as `step` and `requested: "face"`.
+  virtual void begin_step(const std::string& device, SensorKind sensor, const StepRequest& step, StepWait wait,
                           const Caller& caller, Reply done) = 0;
   // calibration.endStep (rotations): the step's summary, or the error that failed it.
   virtual Result<nlohmann::json> end_step(const std::string& device, SensorKind sensor, const std::string& step,

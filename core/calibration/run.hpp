@@ -36,6 +36,9 @@ inline constexpr std::string_view kStepNames[] = {"x+",       "x-",       "y+", 
                                                   "z-",       "pose",     "stationary", "rotate-x", "rotate-y",
                                                   "rotate-z", "multi-pose", "rotate-xyz"};
 bool is_step_name(std::string_view step);
+// A request, not a recorded step: beginStep "face" (accelerometers) captures whichever face is
+// up, and the capture is recorded under that face's name (x+ .. z-).
+inline constexpr std::string_view kAnyFaceStep = "face";
 
 // Timestamped raw samples of one sensor.
 struct SensorSeries {

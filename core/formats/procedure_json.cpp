@@ -26,10 +26,12 @@ json live_values_to_json(const procedure::LiveValues& v) {
 }
 
 json step_summary_to_json(const procedure::StepSummary& s) {
-  return json{{"step", s.step},         {"t_begin_s", s.t_begin_s},
-              {"t_end_s", s.t_end_s},   {"samples", s.samples},
-              {"message", s.message},   {"figures", figures_to_json(s.figures)},
-              {"warnings", warnings_to_json(s.warnings)}};
+  json j{{"step", s.step},         {"t_begin_s", s.t_begin_s},
+         {"t_end_s", s.t_end_s},   {"samples", s.samples},
+         {"message", s.message},   {"figures", figures_to_json(s.figures)},
+         {"warnings", warnings_to_json(s.warnings)}};
+  if (s.requested) j["requested"] = *s.requested;
+  return j;
 }
 
 json event_to_json(const procedure::Event& event) {
@@ -42,7 +44,9 @@ json event_to_json(const procedure::Event& event) {
               {"still", e.still},     {"message", e.message}, {"live", live_values_to_json(e.live)}};
     }
     json operator()(const procedure::StepCompleted& e) const {
-      return {{"step", e.summary.step}, {"summary", step_summary_to_json(e.summary)}};
+      json j = {{"step", e.summary.step}, {"summary", step_summary_to_json(e.summary)}};
+      if (e.summary.requested) j["requested"] = *e.summary.requested;
+      return j;
     }
     json operator()(const procedure::StepFailed& e) const {
       return {{"step", e.step}, {"t_s", e.t_s}, {"error", error_to_json(e.error)}};

@@ -58,7 +58,8 @@ struct StepProgress {
 
 // What a completed step captured, in figures a user understands.
 struct StepSummary {
-  std::string step;
+  std::string step;  // as recorded in the run: the face captured for a "face" step
+  std::optional<std::string> requested;  // the step begun, when it is recorded as another ("face")
   double t_begin_s = 0, t_end_s = 0;  // of the capture
   std::size_t samples = 0;            // readings of the sensor being calibrated
   std::string message;

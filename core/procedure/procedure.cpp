@@ -56,7 +56,7 @@ StepContext Procedure::context() const {
   return StepContext{run_.device, sensor_, options_, stillness(), stillness_accel_, run_};
 }
 
-Result<void> Procedure::begin_step(std::string_view step) {
+Result<void> Procedure::begin_step(std::string_view step, const StepArguments& args) {
   const auto kind = kind_of(step);
   if (!kind) {
     std::string names;
@@ -65,13 +65,16 @@ Result<void> Procedure::begin_step(std::string_view step) {
                       fmt::format("the {} has no step '{}'", sensors::sensor_display_name(sensor_), step),
                       fmt::format("use one of: {}", names));
   }
+  if (!args.faces.empty() && step != calibration::kAnyFaceStep)
+    return make_error(codes::kUnknownStep, fmt::format("step {} takes no list of faces", step),
+                      fmt::format("give faces only with step {}", calibration::kAnyFaceStep));
   if (active_)
     return make_error(codes::kStepInProgress, fmt::format("step {} is still in progress", active_name_),
                       *kind_of(active_name_) == StepKind::Static
                           ? fmt::format("wait for {} to end, or abort it", active_name_)
                           : fmt::format("end {} first (endStep), or abort it", active_name_));
   active_name_ = std::string(step);
-  active_ = make_runner(step);
+  active_ = make_runner(step, args);
   const std::vector<ImuSample> pre_roll(pre_roll_.begin(), pre_roll_.end());
   active_->begin(pre_roll, context());
   events_.push_back(StepStarted{active_name_, device_time_s(), active_->instruction()});
@@ -102,8 +105,10 @@ void Procedure::fail_step(Error error) {
 void Procedure::finish(StepOutcome outcome) {
   if (std::holds_alternative<std::monostate>(outcome)) return;
   if (auto* result = std::get_if<StepResult>(&outcome)) {
-    result->capture.step = active_name_;
-    result->summary.step = active_name_;
+    const std::string recorded = result->recorded_as.empty() ? active_name_ : result->recorded_as;
+    result->capture.step = recorded;
+    result->summary.step = recorded;
+    if (recorded != active_name_) result->summary.requested = active_name_;
     run_.steps.push_back(std::move(result->capture));
     completed_.push_back(result->summary);
     events_.push_back(StepCompleted{std::move(result->summary)});

@@ -73,6 +73,12 @@ struct ProcedureOptions {
   double progress_interval_s = 0.1;
 };
 
+// What beginStep may carry besides the step's name.
+struct StepArguments {
+  // Step "face": the faces it accepts (empty: any). Other steps take none.
+  std::vector<calibration::Face> faces;
+};
+
 enum class StepKind : uint8_t {
   Static,    // ends by itself once the capture is complete
   Rotation,  // ends by endStep, or by itself when the procedure can tell it is done
@@ -93,6 +99,8 @@ struct StepContext {
 struct StepResult {
   calibration::StepCapture capture;
   StepSummary summary;
+  // The step it is recorded as, when not the step begun ("face" records the face captured).
+  std::string recorded_as;
 };
 // Running (monostate), completed, or failed.
 using StepOutcome = std::variant<std::monostate, StepResult, Error>;
@@ -135,10 +143,11 @@ class Procedure {
   // Required steps not completed yet, in step_names() order.
   std::vector<std::string> pending_steps() const;
 
-  // Commands. beginStep refuses an unknown step (unknownStep) and a second step while one is
-  // in progress (stepInProgress); endStep refuses a step that is not in progress and a static
-  // step (it ends by itself): stepOutOfOrder. Errors leave the state unchanged.
-  Result<void> begin_step(std::string_view step);
+  // Commands. beginStep refuses an unknown step (unknownStep), faces for a step other than
+  // "face" (unknownStep) and a second step while one is in progress (stepInProgress); endStep
+  // refuses a step that is not in progress and a static step (it ends by itself):
+  // stepOutOfOrder. Errors leave the state unchanged.
+  Result<void> begin_step(std::string_view step, const StepArguments& args = {});
   Result<void> end_step(std::string_view step);
   // Fails the step in progress with `error` (the caller's reasons: link lost, range changed,
   // aborted). Completed steps are kept. No effect without a step in progress.
@@ -161,7 +170,7 @@ class Procedure {
   std::size_t dropped_samples() const { return dropped_; }
 
  protected:
-  virtual std::unique_ptr<StepRunner> make_runner(std::string_view step) const = 0;
+  virtual std::unique_ptr<StepRunner> make_runner(std::string_view step, const StepArguments& args) const = 0;
   virtual StepKind step_kind(std::string_view step) const = 0;
   // The accelerometer stillness is judged by, when the stream has it: the sensor itself for an
   // accelerometer procedure, else the low-noise one, else the wide-range one.

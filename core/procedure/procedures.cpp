@@ -10,7 +10,7 @@
 namespace shimmercal::procedure {
 namespace {
 
-constexpr std::string_view kAccelSteps[] = {"x+", "x-", "y+", "y-", "z+", "z-", "pose"};
+constexpr std::string_view kAccelSteps[] = {"x+", "x-", "y+", "y-", "z+", "z-", "pose", calibration::kAnyFaceStep};
 constexpr std::string_view kGyroSteps[] = {"stationary", "rotate-x", "rotate-y", "rotate-z", "multi-pose"};
 constexpr std::string_view kMagSteps[] = {"rotate-xyz", "pose"};
 
@@ -24,7 +24,8 @@ std::span<const std::string_view> AccelSixFaceProcedure::required_steps() const 
   return std::span(kAccelSteps).first(6);
 }
 StepKind AccelSixFaceProcedure::step_kind(std::string_view) const { return StepKind::Static; }
-std::unique_ptr<StepRunner> AccelSixFaceProcedure::make_runner(std::string_view step) const {
+std::unique_ptr<StepRunner> AccelSixFaceProcedure::make_runner(std::string_view step, const StepArguments& args) const {
+  if (step == calibration::kAnyFaceStep) return make_any_face_step(options().static_window_s, args.faces);
   return make_static_step(std::string(step), {options().static_window_s, calibration::parse_face(step)});
 }
 
@@ -36,7 +37,7 @@ std::span<const std::string_view> GyroProcedure::required_steps() const { return
 StepKind GyroProcedure::step_kind(std::string_view step) const {
   return step == "stationary" ? StepKind::Static : StepKind::Rotation;
 }
-std::unique_ptr<StepRunner> GyroProcedure::make_runner(std::string_view step) const {
+std::unique_ptr<StepRunner> GyroProcedure::make_runner(std::string_view step, const StepArguments&) const {
   if (step == "stationary") return make_static_step(std::string(step), {options().stationary_window_s, std::nullopt});
   if (step == "multi-pose") return make_multi_pose_step();
   return make_turn_step(step.back() - 'x');
@@ -50,7 +51,7 @@ std::span<const std::string_view> MagSphereProcedure::required_steps() const { r
 StepKind MagSphereProcedure::step_kind(std::string_view step) const {
   return step == "pose" ? StepKind::Static : StepKind::Rotation;
 }
-std::unique_ptr<StepRunner> MagSphereProcedure::make_runner(std::string_view step) const {
+std::unique_ptr<StepRunner> MagSphereProcedure::make_runner(std::string_view step, const StepArguments&) const {
   if (step == "pose") return make_static_step(std::string(step), {options().static_window_s, std::nullopt});
   return make_sphere_step();
 }

@@ -2,8 +2,9 @@
 // The guided procedure of each sensor (design.md §3.4), built on Procedure (procedure.hpp):
 //
 // - AccelSixFaceProcedure (lnAccel, wrAccel): static steps x+ x- y+ y- z+ z- (+g = that axis
-//   pointing up; the face is checked) and any number of "pose" steps (any static attitude,
-//   for the best-estimate fit).
+//   pointing up; the face is checked), "face" (whichever face is up, or one of a list,
+//   recorded as that face) and any number of "pose" steps (any static attitude, for the
+//   best-estimate fit).
 // - GyroProcedure: static "stationary"; rotations rotate-x|y|z (one clockwise turn each) and
 //   "multi-pose" (best estimate: static poses alternating with turns).
 // - MagSphereProcedure: rotation "rotate-xyz" (live coverage, auto-end at the coverage target)
@@ -22,7 +23,7 @@ class AccelSixFaceProcedure final : public Procedure {
   std::span<const std::string_view> required_steps() const override;
 
  protected:
-  std::unique_ptr<StepRunner> make_runner(std::string_view step) const override;
+  std::unique_ptr<StepRunner> make_runner(std::string_view step, const StepArguments& args) const override;
   StepKind step_kind(std::string_view step) const override;
 };
 
@@ -33,7 +34,7 @@ class GyroProcedure final : public Procedure {
   std::span<const std::string_view> required_steps() const override;
 
  protected:
-  std::unique_ptr<StepRunner> make_runner(std::string_view step) const override;
+  std::unique_ptr<StepRunner> make_runner(std::string_view step, const StepArguments& args) const override;
   StepKind step_kind(std::string_view step) const override;
 };
 
@@ -44,7 +45,7 @@ class MagSphereProcedure final : public Procedure {
   std::span<const std::string_view> required_steps() const override;
 
  protected:
-  std::unique_ptr<StepRunner> make_runner(std::string_view step) const override;
+  std::unique_ptr<StepRunner> make_runner(std::string_view step, const StepArguments& args) const override;
   StepKind step_kind(std::string_view step) const override;
 };
 

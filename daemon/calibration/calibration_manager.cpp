@@ -206,10 +206,13 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
       if (const auto* s = std::get_if<procedure::StepStarted>(&e)) run.last_instruction = s->instruction;
       if (const auto* c = std::get_if<procedure::StepCompleted>(&e)) {
         queue_recording(run, out);
-        if (run.waiter && run.waiter->step == c->summary.step) {
-          out.replies.emplace_back(run.waiter->reply, json{{"step", c->summary.step},
-                                                           {"completed", true},
-                                                           {"summary", formats::step_summary_to_json(c->summary)}});
+        // "face" is recorded as the face captured; the call is matched by what it asked for.
+        if (run.waiter && run.waiter->step == c->summary.requested.value_or(c->summary.step)) {
+          json r = {{"step", c->summary.step},
+                    {"completed", true},
+                    {"summary", formats::step_summary_to_json(c->summary)}};
+          if (c->summary.requested) r["requested"] = *c->summary.requested;
+          out.replies.emplace_back(run.waiter->reply, std::move(r));
           run.waiter.reset();
         }
       }
@@ -634,9 +637,10 @@ void CalibrationManager::start(const std::string& device, SensorKind sensor, con
                             });
 }
 
-void CalibrationManager::begin_step(const std::string& device, SensorKind sensor, const std::string& step,
+void CalibrationManager::begin_step(const std::string& device, SensorKind sensor, const api::StepRequest& request,
                                     api::StepWait wait, const api::Caller& caller, Reply done) {
   auto& s = *state_;
+  const std::string& step = request.step;
   if (auto taken = s.take(device, caller); !taken) return done(taken.error());
   auto run = s.find(device, sensor);
   if (!run) return done(run_not_found(device, sensor));
@@ -656,7 +660,8 @@ void CalibrationManager::begin_step(const std::string& device, SensorKind sensor
   {
     std::lock_guard lock(run->mutex);
     if (run->aborted) return done(*run->aborted);
-    if (auto begun = run->procedure->begin_step(step); !begun) return done(begun.error());
+    if (auto begun = run->procedure->begin_step(step, procedure::StepArguments{request.faces}); !begun)
+      return done(begun.error());
     s.drain(*run, out);
     const auto kind = run->procedure->kind_of(step);
     if (kind == procedure::StepKind::Static && wait.wait) {

@@ -60,7 +60,7 @@ class CalibrationManager final : public api::CalibrationService {
 
   // api::CalibrationService
   void start(const std::string& device, SensorKind sensor, const api::Caller& caller, Reply done) override;
-  void begin_step(const std::string& device, SensorKind sensor, const std::string& step, api::StepWait wait,
+  void begin_step(const std::string& device, SensorKind sensor, const api::StepRequest& request, api::StepWait wait,
                   const api::Caller& caller, Reply done) override;
   Result<nlohmann::json> end_step(const std::string& device, SensorKind sensor, const std::string& step,
                                   const api::Caller& caller) override;

@@ -141,6 +141,51 @@ TEST_F(CalibrationOverHttp, SixFacesSolvedWrittenAndCheckedAgainstTheTruth) {
   EXPECT_TRUE(resolved.is_object()) << resolved.dump().substr(0, 400);
 }
 
+// Step "face" as the dashboard uses it: whichever face is up among those not captured yet
+// (faces = pending_steps), recorded under the face's name; on an edge between two faces it
+// waits and says so, and captures the face the device is then laid on.
+TEST_F(CalibrationOverHttp, FaceStepCapturesWhicheverFaceIsUp) {
+  start({"shimmer3-ls016"});
+  const CalibrationScript s = script(0);
+  ASSERT_EQ(s.ok("device.connect", json::object())["state"], "connected");
+  ASSERT_TRUE(s.ok("calibration.start", {{"sensor", "wrAccel"}}).is_object());
+
+  s.motion("wrAccel").move("pose 0 45 0 0");  // 45 deg between z+ and y-
+  const json begun = s.ok("calibration.beginStep", {{"sensor", "wrAccel"}, {"step", "face"}, {"wait", false}});
+  EXPECT_EQ(begun["step"], "face") << begun.dump();
+  json st;
+  for (int i = 0; i < 200; ++i) {
+    st = s.status("wrAccel");
+    if (st.contains("active_step") && st["active_step"].value("message", "") == "lay the device flat on one face") break;
+    std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_TRUE(st.contains("active_step")) << st.dump().substr(0, 600);
+  EXPECT_EQ(st["active_step"]["step"], "face");
+  EXPECT_EQ(st["active_step"].value("message", ""), "lay the device flat on one face") << st.dump().substr(0, 600);
+  s.motion("wrAccel").move("face 0 y-");
+  st = s.settle("wrAccel");
+  ASSERT_EQ(st["completed_steps"].size(), 1u) << st.dump().substr(0, 600);
+  EXPECT_EQ(st["completed_steps"][0]["step"], "y-");
+  EXPECT_EQ(st["completed_steps"][0]["requested"], "face");
+
+  for (const std::string f : {"z-", "x+", "y+", "x-", "z+"}) {
+    s.motion("wrAccel").move("face 0 " + f);
+    const json pending = s.status("wrAccel")["pending_steps"];
+    const json r = s.ok("calibration.beginStep",
+                        {{"sensor", "wrAccel"}, {"step", "face"}, {"faces", pending}, {"timeout_s", 60}});
+    EXPECT_EQ(r.value("step", ""), f) << r.dump().substr(0, 400);
+    EXPECT_EQ(r.value("requested", ""), "face") << r.dump().substr(0, 400);
+    EXPECT_EQ(r["summary"].value("step", ""), f);
+  }
+  EXPECT_TRUE(s.status("wrAccel")["pending_steps"].empty());
+  const json solved = s.ok("calibration.solve", {{"sensor", "wrAccel"}, {"method", "shimmer"}});
+  EXPECT_TRUE(solved.contains("solution")) << solved.dump().substr(0, 400);
+  // faces belong to step face only.
+  EXPECT_EQ(CalibrationScript::error_code(
+                s.call("calibration.beginStep", {{"sensor", "wrAccel"}, {"step", "x+"}, {"faces", {"x+"}}})),
+            "invalidParams");
+}
+
 // A loopback connection opened before it is needed, so that a call can follow the previous
 // call's reply within microseconds, as the next request of a fast script may.
 class PreparedConnection {

@@ -22,7 +22,7 @@ struct SolveOnly final : CalibrationService {
   calibration::Method last_method = calibration::Method::Best;
 
   void start(const std::string&, SensorKind, const Caller&, Reply done) override { done(json::object()); }
-  void begin_step(const std::string&, SensorKind, const std::string&, StepWait, const Caller&, Reply done) override {
+  void begin_step(const std::string&, SensorKind, const StepRequest&, StepWait, const Caller&, Reply done) override {
     done(json::object());
   }
   Result<json> end_step(const std::string&, SensorKind, const std::string&, const Caller&) override { return json::object(); }

@@ -282,6 +282,123 @@ TEST(AccelSixFaceProcedure, SamplesGoingBackInTimeAreDropped) {
   EXPECT_NEAR(s.proc().device_time_s(), 1.0, 0.03);
 }
 
+// Step "face": whichever face is up, captured as the named step would and recorded under the
+// face's name; its progress says step "face" with the face up in the live values.
+TEST(AccelSixFaceProcedure, FaceStepCapturesWhicheverFaceIsUpUnderItsName) {
+  SimSession s = accel_session(SensorKind::LnAccel, 51.2, 21);
+  const std::vector<Face> order = {Face::YMinus, Face::ZPlus, Face::XPlus, Face::ZMinus, Face::XMinus, Face::YPlus};
+  for (Face f : order) {
+    const std::string name(calibration::face_name(f));
+    s.place(f, 0.0, s.rng().uniform(0, 360));
+    const std::size_t progress_before = s.all<StepProgress>().size();
+    const auto end = s.static_step("face");
+    ASSERT_TRUE(completed(end)) << name << ": " << describe(end);
+    const StepSummary& summary = completed(end)->summary;
+    EXPECT_EQ(summary.step, name);
+    EXPECT_EQ(summary.requested, std::optional<std::string>("face"));
+    EXPECT_EQ(summary.message.rfind(name + " captured: 2.0 s still", 0), 0u) << summary.message;
+    EXPECT_LT(summary.figure("tilt_deg")->value, 10.0) << name;
+    EXPECT_EQ(s.proc().run().steps.back().step, name);
+    const auto progress = s.all<StepProgress>();
+    ASSERT_GT(progress.size(), progress_before);
+    for (std::size_t i = progress_before; i < progress.size(); ++i) {
+      EXPECT_EQ(progress[i]->step, "face");
+      EXPECT_EQ(progress[i]->live.face_up, std::optional<std::string>(name));
+    }
+  }
+  EXPECT_EQ(s.all<StepStarted>().back()->step, "face");
+  EXPECT_TRUE(s.proc().pending_steps().empty());
+  ASSERT_EQ(s.proc().completed_steps().size(), 6u);
+  auto sol = s.proc().solve(calibration::Method::Shimmer);
+  ASSERT_TRUE(sol.ok()) << sol.error().message;
+  sim::Rng rng(3);
+  const auto e = sim::vector_errors(sol->parameters, *s.model().truth(SensorKind::LnAccel), 9.81, 1000, rng);
+  EXPECT_LE(e.norm_pct.rms, 0.03);
+  // The recording has ordinary faces.
+  auto again = formats::read_recording(formats::write_recording(s.proc().run()));
+  ASSERT_TRUE(again.ok()) << again.error().message;
+  EXPECT_EQ(again->steps.size(), 6u);
+}
+
+TEST(AccelSixFaceProcedure, FaceStepWaitsWhileTheDeviceLiesBetweenFaces) {
+  ProcedureOptions o;
+  o.settle_timeout_s = 12.0;
+  SimSession s = accel_session(SensorKind::WrAccel, 51.2, 22, o);
+  s.place(Face::ZPlus, 45.0);  // on an edge: 45 deg from z+ and from y-
+  s.begin("face");
+  s.run(8.0);
+  ASSERT_EQ(s.proc().active_step(), "face");
+  EXPECT_EQ(s.proc().active_status()->message, "lay the device flat on one face");
+  EXPECT_TRUE(s.all<StepFailed>().empty());
+  EXPECT_TRUE(s.all<StepCompleted>().empty());
+  s.place(Face::YMinus);
+  auto end = s.run_until_step_ends(30.0);
+  ASSERT_TRUE(completed(end)) << describe(end);
+  EXPECT_EQ(completed(end)->summary.step, "y-");
+
+  // Left on the edge, it fails after the settle timeout (device time).
+  s.place(Face::XPlus, 45.0);
+  s.begin("face");
+  end = s.run_until_step_ends(30.0);
+  ASSERT_TRUE(failed(end)) << describe(end);
+  EXPECT_EQ(failed(end)->step, "face");
+  EXPECT_EQ(failed(end)->error.code, codes::kDeviceMoved);
+  EXPECT_NE(failed(end)->error.message.find("not lying flat on a face within 12 s"), std::string::npos)
+      << failed(end)->error.message;
+  EXPECT_NE(failed(end)->error.hint.find("lay the device flat on one face"), std::string::npos);
+  EXPECT_NEAR(failed(end)->t_s - s.all<StepStarted>().back()->t_s, 12.0, 0.1);
+  EXPECT_EQ(s.proc().run().steps.size(), 1u);
+
+  // Moved during the capture: the face is chosen again once still, here another one.
+  s.place(Face::ZMinus);
+  s.begin("face");
+  s.run(1.0);
+  EXPECT_EQ(s.proc().active_status()->message, "hold still: capturing");
+  s.place(Face::XMinus);
+  end = s.run_until_step_ends(30.0);
+  ASSERT_TRUE(completed(end)) << describe(end);
+  EXPECT_EQ(completed(end)->summary.step, "x-");
+  EXPECT_EQ(completed(end)->summary.figure("restarts")->value, 1.0);
+}
+
+TEST(AccelSixFaceProcedure, FaceStepTakesOnlyTheFacesAskedFor) {
+  ProcedureOptions o;
+  o.settle_timeout_s = 12.0;
+  SimSession s = accel_session(SensorKind::LnAccel, 51.2, 23, o);
+  s.place(Face::ZPlus);
+  ASSERT_TRUE(s.proc().begin_step("face", {{Face::XPlus, Face::YMinus}}).ok());
+  EXPECT_NE(std::get<StepStarted>(s.proc().take_events().front()).instruction.find("one of x+, y- up"),
+            std::string::npos);
+  s.run(4.0);
+  ASSERT_EQ(s.proc().active_step(), "face");
+  EXPECT_EQ(s.proc().active_status()->message, "z+ is up: lay the device with one of x+, y- up");
+  auto end = s.run_until_step_ends(30.0);
+  ASSERT_TRUE(failed(end)) << describe(end);
+  EXPECT_EQ(failed(end)->error.code, codes::kWrongFace);
+  EXPECT_NE(failed(end)->error.message.find("z+ is up, and face accepts only x+, y-: nothing was captured within 12 s"), std::string::npos)
+      << failed(end)->error.message;
+
+  // A face in the list that was captured before is captured again (a repeat replaces it).
+  s.place(Face::YMinus);
+  ASSERT_TRUE(s.proc().begin_step("face", {{Face::XPlus, Face::YMinus}}).ok());
+  end = s.run_until_step_ends(30.0);
+  ASSERT_TRUE(completed(end)) << describe(end);
+  EXPECT_EQ(completed(end)->summary.step, "y-");
+  ASSERT_TRUE(s.proc().begin_step("face", {{Face::YMinus}}).ok());
+  end = s.run_until_step_ends(30.0);
+  ASSERT_TRUE(completed(end)) << describe(end);
+  EXPECT_EQ(s.proc().run().steps.size(), 2u);
+
+  // Faces belong to step "face" only; other procedures have no "face".
+  auto r = s.proc().begin_step("x+", {{Face::XPlus}});
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, codes::kUnknownStep);
+  SimSession gyro(sim::make_shimmer3_model(24), Hardware::Shimmer3, SensorKind::Gyro, 51.2, 124);
+  r = gyro.proc().begin_step("face");
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, codes::kUnknownStep);
+}
+
 TEST(MakeProcedure, RefusesASensorTheHardwareLacks) {
   const auto model = sim::make_shimmer2r_model(1);
   auto p = make_procedure(SensorKind::WrAccel, sim::device_info_for(model, Hardware::Shimmer2r, 51.2));
