@@ -4,6 +4,7 @@
 #include <string_view>
 
 #include "cli/commands.hpp"
+#include "core/formats/recording.hpp"
 
 namespace shimmercal::cli {
 
@@ -104,7 +105,7 @@ shimmercal history resolve ID [--method shimmer|best|both] (--state-dir DIR | --
 )");
   }
   if (topic.empty()) {
-    std::puts(R"(shimmercal --help | shimmercal help [solve|simulate|history]
+    std::puts(R"(shimmercal --help | shimmercal help [solve|simulate|history] | shimmercal --version
 
 Exit status: 0 when at least one method produced a solution (or the command succeeded),
 1 when nothing was solved or an input could not be read, 2 on a usage error.)");
@@ -129,9 +130,15 @@ int main(int argc, char** argv) {
     print_help(command);
     return kExitOk;
   }
+  if (command == "--version" || command == "version") {
+    // The same form as shimmercald --version, with the recording format it reads and writes.
+    std::printf("shimmercal %s (recordings %.*s)\n", SHIMMERCAL_VERSION, int(shimmercal::formats::kRecordingFormat.size()),
+                shimmercal::formats::kRecordingFormat.data());
+    return kExitOk;
+  }
   if (command == "solve") return run_solve(args);
   if (command == "simulate") return run_simulate(args);
   if (command == "history") return run_history(args);
-  std::fprintf(stderr, "shimmercal: unknown command \"%s\" (solve, simulate, history, help)\n", argv[1]);
+  std::fprintf(stderr, "shimmercal: unknown command \"%s\" (solve, simulate, history, help, --version)\n", argv[1]);
   return kExitUsage;
 }

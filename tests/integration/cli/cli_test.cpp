@@ -143,6 +143,17 @@ TEST(Cli, FailuresAndUsageErrors) {
   EXPECT_EQ(o.status, 0);
   EXPECT_NE(o.out.find("shimmercal solve RECORDING"), std::string::npos);
   EXPECT_NE(o.out.find("shimmercal simulate"), std::string::npos);
+  EXPECT_NE(o.out.find("shimmercal --version"), std::string::npos);
+}
+
+// As shimmercald --version: the program, its version and what it reads.
+TEST(Cli, VersionNamesTheProgramAndTheRecordingFormat) {
+  for (const char* flag : {"--version", "version"}) {
+    const Output o = run(flag);
+    EXPECT_EQ(o.status, 0) << flag;
+    EXPECT_EQ(o.out.rfind("shimmercal ", 0), 0u) << o.out;
+    EXPECT_NE(o.out.find("(recordings shimmercal-recording/1)"), std::string::npos) << o.out;
+  }
 }
 
 }  // namespace
