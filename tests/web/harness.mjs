@@ -191,14 +191,15 @@ export class Daemon {
 }
 
 // Headless Debian Chromium. Flags: no sandbox (root in CI), no network beyond loopback.
-export async function launchBrowser() {
+// `args`: more Chromium flags (e.g. --disable-3d-apis, a browser without WebGL).
+export async function launchBrowser({ args = [] } = {}) {
   if (!existsSync(CHROMIUM)) throw new Error(`${CHROMIUM} is missing: run scripts/setup`);
   return chromium.launch({
     executablePath: CHROMIUM,
     headless: true,
     args: ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking',
       '--disable-component-update', '--disable-sync', '--use-gl=swiftshader', '--enable-unsafe-swiftshader',
-      '--ignore-gpu-blocklist'],
+      '--ignore-gpu-blocklist', ...args],
     timeout: 30000,
   });
 }
