@@ -163,6 +163,29 @@ test('the turns done right complete; a half turn ended by hand says it was too s
   assert.deepEqual(page.errors, []);
 });
 
+test('multi-pose counts the poses live and ends with its button', async () => {
+  await settled();
+  await page.locator('.motion-steps button[data-step="multi-pose"]').click();
+  const p = panel('multi-pose');
+  await p.getByRole('button', { name: 'Begin multi-pose' }).click();
+  await p.getByRole('button', { name: 'End multi-pose' }).waitFor();
+  for (const command of ['hold 0 2.5', 'pose 0 50 0 0', 'hold 0 2.5', 'pose 0 50 45 0', 'hold 0 2.5', 'pose 0 0 45 70', 'hold 0 2.5',
+    'pose 0 -40 10 140', 'hold 0 2.5']) await daemon.control.send(command);
+  const counts = [];
+  await until(async () => {
+    counts.push(Number(await p.locator('output.pose-count').textContent()));
+    return counts[counts.length - 1] >= 4;
+  }, { timeoutMs: 45000, intervalMs: 250, what: 'four poses counted' });
+  assert.ok(new Set(counts).size >= 3, `the pose count rose step by step: ${[...new Set(counts)].join(' ')}`);
+  assert.equal(await p.locator('.pose-pips .pip.on').count(), counts[counts.length - 1]);
+  await daemon.control.send('wait-idle 0');
+  await p.getByRole('button', { name: 'End multi-pose' }).click();
+  await p.locator('.step-result').waitFor({ timeout: 20000 });
+  assert.match(await p.locator('.step-result').textContent(), /multi-pose: \d+ poses in \d+ s/);
+  assert.match(await page.locator('.motion-steps button[data-step="multi-pose"]').textContent(), /done/);
+  assert.deepEqual(page.errors, []);
+});
+
 test('axe finds no serious or critical violation on the gyroscope tab', async () => {
   await page.locator('.motion-steps button[data-step="rotate-x"]').click();
   const violations = await axeViolations(page);

@@ -10,6 +10,8 @@ import { Daemon, launchBrowser, openPage, screenshot, axeViolations, until, slee
 let daemon;
 let browser;
 let page;
+let plain; // a browser without WebGL
+let watcher; // its page, watching the run the first page holds
 
 before(async () => {
   daemon = await new Daemon({ devices: 1, profiles: ['shimmer3-ls016'] }).start();
@@ -18,6 +20,7 @@ before(async () => {
 });
 
 after(async () => {
+  await plain?.close();
   await browser?.close();
   await daemon?.dispose();
 });
@@ -65,6 +68,19 @@ test('connect and start: the rotation step shows the 3D sphere and the map', asy
   await until(async () => Number(await rotation().locator('svg.coverage-map .map-current').getAttribute('cx')) >= 0, { what: 'the field direction on the map' });
   assert.equal(await rotation().locator('output.readings').textContent(), '0', 'no readings before the rotation');
   assert.deepEqual(page.errors, []);
+});
+
+test('without WebGL the view says so in words and keeps the map, the figures and the missing list', async () => {
+  plain = await launchBrowser({ args: ['--disable-3d-apis'] });
+  watcher = await openPage(plain, `${daemon.url}#/device/sim-1/mag`);
+  const panel = watcher.locator('section.step-panel[data-step="rotate-xyz"]');
+  await panel.waitFor();
+  await until(async () => /cannot show the 3D sphere \(WebGL 2 is not available\)/.test(await panel.textContent()), { what: 'the no-WebGL note' });
+  assert.equal(await watcher.locator('canvas.sphere-canvas').count(), 0);
+  assert.equal(await panel.locator('svg.coverage-map rect.bin').count(), 100);
+  await until(async () => /Another client holds this device/.test(await watcher.locator('.motion').textContent()), { what: 'the watcher told who holds the device' });
+  assert.ok(await panel.getByRole('button', { name: 'Begin rotation' }).isDisabled(), 'a watcher cannot begin a step');
+  assert.deepEqual(watcher.errors, []);
 });
 
 test('a tumble fills the sphere; the arrow and the words follow what is missing; the step ends by itself', async () => {
@@ -128,6 +144,12 @@ test('a tumble fills the sphere; the arrow and the words follow what is missing;
   // The 3D view drew the sphere (many colours, not a blank canvas).
   assert.ok((await canvasLook()).colours > 12, 'the sphere is drawn');
   assert.deepEqual(page.errors, []);
+  // The watcher without WebGL followed the same rotation on its map.
+  const w = watcher.locator('section.step-panel[data-step="rotate-xyz"]');
+  assert.ok(Number.parseFloat(await w.locator('output.coverage-pct').getAttribute('data-coverage')) >= 65, 'the watcher saw the coverage');
+  assert.ok(await w.locator('svg.coverage-map rect.bin[data-level="2"], svg.coverage-map rect.bin[data-level="3"]').count() >= 65);
+  assert.match(await w.locator('.step-result').textContent(), /rotate-xyz: \d+ % of the sphere covered/);
+  assert.deepEqual(watcher.errors, []);
 });
 
 test('the sphere turns by keyboard', async () => {
@@ -168,5 +190,6 @@ test('a pose for the best method, then a rotation ended too early is refused wit
 test('axe finds no serious or critical violation on the magnetometer tab', async () => {
   const violations = await axeViolations(page);
   assert.deepEqual(violations, []);
+  assert.deepEqual(await axeViolations(watcher), [], 'nor on the view without WebGL');
   await screenshot(page, 'sensor-mag-done');
 });

@@ -476,6 +476,7 @@ export function mount(root, ctx) {
     if (active === step) active = null;
     const p = panels.get(step);
     text(p.instruction, '');
+    text(p.progress.message, `The ${STEPS[step].kind === 'turn' ? 'turn' : 'step'} was refused: why, and what to do, below.`);
     renderResult(p);
     renderNav();
     refreshButtons();

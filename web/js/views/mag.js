@@ -318,11 +318,15 @@ class SphereView {
     this.arc = new THREE.Line(arcGeom, new THREE.LineBasicMaterial({ color: 0xb0006a, linewidth: 2 }));
     this.arc.frustumCulled = false;
     this.arc.visible = false;
+    // WebGL draws lines one pixel wide: the same points as dots make the arc visible.
+    this.arcDots = new THREE.Points(arcGeom, new THREE.PointsMaterial({ color: 0xb0006a, size: 5, sizeAttenuation: false }));
+    this.arcDots.frustumCulled = false;
+    this.arcDots.visible = false;
     this.head = new THREE.Mesh(new THREE.ConeGeometry(0.06, 0.16, 16), new THREE.MeshBasicMaterial({ color: 0xb0006a }));
     this.head.visible = false;
     this.ring = new THREE.Mesh(new THREE.RingGeometry(0.09, 0.13, 32), new THREE.MeshBasicMaterial({ color: 0xb0006a, side: THREE.DoubleSide }));
     this.ring.visible = false;
-    this.scene.add(this.arc, this.head, this.ring);
+    this.scene.add(this.arc, this.arcDots, this.head, this.ring);
 
     this.tmpA = new THREE.Vector3();
     this.tmpB = new THREE.Vector3();
@@ -397,6 +401,7 @@ class SphereView {
     this.ring.visible = Boolean(to);
     if (!to) {
       this.arc.visible = false;
+      this.arcDots.visible = false;
       this.head.visible = false;
       this.dirty = true;
       return;
@@ -407,6 +412,7 @@ class SphereView {
     const angle = from ? Math.acos(Math.max(-1, Math.min(1, dot(from, to)))) : 0;
     if (!from || angle < 6 * Math.PI / 180 || angle > Math.PI - 1e-3) {
       this.arc.visible = false;
+      this.arcDots.visible = false;
       this.head.visible = false;
       this.dirty = true;
       return;
@@ -421,6 +427,7 @@ class SphereView {
     }
     this.arcAttr.needsUpdate = true;
     this.arc.visible = true;
+    this.arcDots.visible = true;
     const n = ARC_POINTS - 1;
     this.tmpB.set(this.arcPositions[n * 3], this.arcPositions[n * 3 + 1], this.arcPositions[n * 3 + 2]);
     this.tmpA.set(to[0] * R, to[1] * R, to[2] * R);
@@ -1017,7 +1024,12 @@ export function mount(root, ctx) {
   function failed(step, error) {
     failures.set(step, error);
     if (active === step) active = null;
-    if (step === 'rotate-xyz') text(rot.instruction, '');
+    if (step === 'rotate-xyz') {
+      text(rot.instruction, '');
+      text(rot.progress.message, 'The rotation was refused: why, and what to do, below.');
+      if (lastLive) lastLive = { ...lastLive, final: true };
+      showTarget();
+    } else text(pose.progress.message, 'The pose was refused: why, and what to do, below.');
     renderResult();
     renderNav();
   }
