@@ -47,106 +47,118 @@ async function startRun(page) {
   page.once('dialog', (d) => d.accept());
   await start.click();
   try {
-    await until(async () => (await page.locator('.run-state').getAttribute('data-run-state')) === 'collecting', { what: 'the run collecting' });
-  } catch (e) {
-    throw new Error(`${e.message}; the run panel says: ${await page.locator('.sensor-run').innerText()}`);
-  }
-}
-
-// The live indicator shows `face` up and the device still.
-async function liveShows(page, face) {
-  await page.locator(`.live-face-value[data-live-face="${face}"]`).waitFor({ timeout: 20000 });
-  await page.locator('.live-still[data-still="still"]').waitFor({ timeout: 20000 });
-}
-
-test('six faces by clicking, a wrong face recovered from, both solutions, written and read back', async () => {
-  const page = await openTab();
-  await startRun(page);
-  // Clicking, not automatic.
-  await page.getByLabel('Automatic capture').uncheck();
-
-  // A wrong face: x+ is up, the user asks for z+.
-  await place('x+');
-  await liveShows(page, 'x+');
-  await card(page, 'z+').getByRole('button', { name: 'Capture z+' }).click();
-  const wrong = card(page, 'z+').locator('.error-box');
-  await wrong.waitFor({ timeout: 20000 });
-  assert.match(await wrong.textContent(), /x\+ is up, not z\+/);
-  assert.match(await wrong.locator('.error-hint').textContent(), /What to do: turn the device/);
-  assert.equal(await card(page, 'z+').getAttribute('data-state'), 'failed');
-  assert.match(await card(page, 'z+').locator('.face-status').textContent(), /Not captured/);
-
-  let n = 0;
-  for (const face of FACES) {
-    await place(face);
-    await liveShows(page, face);
-    await card(page, face).getByRole('button', { name: `Capture ${face}` }).click();
-    if (n === 3) {
-      // Mid-run: three faces captured, the fourth capturing.
-      await card(page, face).locator('.face-status', { hasText: 'Capturing' }).waitFor({ timeout: 20000 });
-      await screenshot(page, 'sensor-accel');
+      await until(async () => (await page.locator('.run-state').getAttribute('data-run-state')) === 'collecting', { what: 'the run collecting' });
+    } catch (e) {
+      throw new Error(`${e.message}; the run panel says: ${await page.locator('.sensor-run').innerText()}`);
     }
-    await until(async () => (await card(page, face).getAttribute('data-state')) === 'captured', { timeoutMs: 30000, what: `${face} captured` });
-    assert.match(await card(page, face).locator('.face-status').textContent(), /✓ Captured, \d+\.\d° from level/);
-    n++;
-    assert.equal(await page.locator('.face-count').getAttribute('data-captured'), String(n));
   }
-  // The wrong face's error went with its capture.
-  assert.equal(await card(page, 'z+').locator('.error-box').count(), 0);
-  assert.equal(await page.locator('.run-state').getAttribute('data-run-state'), 'ready');
-  assert.match(await page.locator('.run-state').textContent(), /Not solved yet/);
-  // Honest progress: not full before the solution.
-  const bar = page.locator('progress.run-progress');
-  assert.ok(Number(await bar.getAttribute('value') ?? await bar.evaluate((b) => b.value)) < Number(await bar.evaluate((b) => b.max)));
 
-  // Solve: both methods side by side.
-  await page.getByRole('button', { name: 'Solve (both methods)' }).click();
-  const shimmer = page.locator('.solution[data-method="shimmer"]');
-  const best = page.locator('.solution[data-method="best"]');
-  await best.locator('table.params-table').waitFor({ timeout: 60000 });
-  await shimmer.locator('table.params-table').waitFor();
-  assert.equal(await bar.evaluate((b) => b.value), await bar.evaluate((b) => b.max));
-  // Quality figures with units, uncertainties for the best method, the change from the device.
-  assert.ok(await shimmer.locator('tr[data-figure="norm_error_rms_pct"] td').textContent().then((t) => / %$/.test(t.trim())));
-  assert.ok((await best.locator('tr[data-figure]').count()) > 3);
-  assert.ok((await best.locator('.params-table .sd').count()) >= 9, 'the best method shows its uncertainties');
-  await best.locator('table.moved-table').waitFor();
-  // The best estimate was solved last: it is the application's parameters, not on the device.
-  assert.equal(await best.getAttribute('data-applied'), 'true');
-  assert.equal(await shimmer.getAttribute('data-applied'), 'false');
-  const params = page.locator('.sensor-params');
-  await params.locator('.differs-line[data-differs="true"]').waitFor();
-  assert.match(await params.locator('.differs-line').textContent(), /Not on the device yet/);
-  assert.ok((await params.locator('[data-testid="params-app"] td.differs').count()) > 0);
-  assert.match(await params.locator('[data-testid="params-app"] td.differs').first().textContent(), /≠/);
-  assert.equal(await page.locator('.run-state').getAttribute('data-run-state'), 'applied');
-  await screenshot(page, 'sensor-solutions');
+  // The live indicator shows `face` up and the device still.
+  async function liveShows(page, face) {
+    await page.locator(`.live-face-value[data-live-face="${face}"]`).waitFor({ timeout: 20000 });
+    await page.locator('.live-still[data-still="still"]').waitFor({ timeout: 20000 });
+  }
 
-  // Apply the Shimmer method, then the best estimate again.
-  await shimmer.getByRole('button', { name: 'Apply shimmer method' }).click();
-  await until(async () => (await shimmer.getAttribute('data-applied')) === 'true', { what: 'shimmer applied' });
-  assert.equal(await best.getAttribute('data-applied'), 'false');
-  const app = await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'app' });
-  assert.equal(app.sensors[0].origin, 'shimmer');
+  test('six faces by clicking, a wrong face recovered from, both solutions, written and read back', async () => {
+    const page = await openTab();
+  try {
+    await startRun(page);
+    // Clicking, not automatic.
+    await page.getByLabel('Automatic capture').uncheck();
 
-  // Write the best estimate: applied, written, read back.
-  await best.getByRole('button', { name: 'Write to device' }).click();
-  await best.locator('.stored-note, .error-box').first().waitFor({ timeout: 60000 });
-  assert.equal(await best.locator('.error-box').count(), 0, await best.innerText());
-  await best.locator('.stored-note', { hasText: 'Stored on device ✓ (read back)' }).waitFor();
-  assert.equal(await best.getAttribute('data-applied'), 'true');
-  await params.locator('.differs-line[data-differs="false"]').waitFor();
-  assert.equal(await params.locator('td.differs').count(), 0);
-  assert.equal(await page.locator('.run-state').getAttribute('data-run-state'), 'stored');
-  // What the page shows as the device's is what the device holds.
-  const onDevice = await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'device' });
-  const shownOffset = await params.locator('[data-testid="params-device"] td[data-param="offset"] .value').allTextContents();
-  assert.deepEqual(shownOffset.map(Number), onDevice.parameters.offset);
+    // A wrong face: x+ is up, the user asks for z+.
+    await place('x+');
+    await liveShows(page, 'x+');
+    await card(page, 'z+').getByRole('button', { name: 'Capture z+' }).click();
+    const wrong = card(page, 'z+').locator('.error-box');
+    await wrong.waitFor({ timeout: 20000 });
+    assert.match(await wrong.textContent(), /x\+ is up, not z\+/);
+    assert.match(await wrong.locator('.error-hint').textContent(), /What to do: turn the device/);
+    assert.equal(await card(page, 'z+').getAttribute('data-state'), 'failed');
+    assert.match(await card(page, 'z+').locator('.face-status').textContent(), /Not captured/);
 
-  const violations = await axeViolations(page);
-  assert.deepEqual(violations, []);
-  assert.deepEqual(page.errors, []);
-  await page.context().close();
+    // Solving before the faces are captured: the solver's refusal, at the Solve button.
+    await page.getByRole('button', { name: 'Solve (both methods)' }).click();
+    const solveError = page.locator('.solve-area .error-box[data-error="missingFace"]');
+    await solveError.waitFor({ timeout: 30000 });
+    assert.match(await solveError.textContent(), /Problem: faces x\+, x-, y\+, y-, z\+ and z- were not captured/);
+    assert.match(await solveError.textContent(), /What to do: capture/);
+    assert.equal(await page.locator('.solution').count(), 0, 'no solution is shown');
+    assert.equal(await page.locator('.run-state').getAttribute('data-run-state'), 'collecting');
+
+    let n = 0;
+    for (const face of FACES) {
+      await place(face);
+      await liveShows(page, face);
+      await card(page, face).getByRole('button', { name: `Capture ${face}` }).click();
+      if (n === 3) {
+        // Mid-run: three faces captured, the fourth capturing.
+        await card(page, face).locator('.face-status', { hasText: 'Capturing' }).waitFor({ timeout: 20000 });
+        await screenshot(page, 'sensor-accel');
+      }
+      await until(async () => (await card(page, face).getAttribute('data-state')) === 'captured', { timeoutMs: 30000, what: `${face} captured` });
+      assert.match(await card(page, face).locator('.face-status').textContent(), /✓ Captured, \d+\.\d° from level/);
+      n++;
+      assert.equal(await page.locator('.face-count').getAttribute('data-captured'), String(n));
+    }
+    // The wrong face's error went with its capture.
+    assert.equal(await card(page, 'z+').locator('.error-box').count(), 0);
+    assert.equal(await page.locator('.run-state').getAttribute('data-run-state'), 'ready');
+    assert.match(await page.locator('.run-state').textContent(), /Not solved yet/);
+    // Honest progress: not full before the solution.
+    const bar = page.locator('progress.run-progress');
+    assert.ok(Number(await bar.getAttribute('value') ?? await bar.evaluate((b) => b.value)) < Number(await bar.evaluate((b) => b.max)));
+
+    // Solve: both methods side by side.
+    await page.getByRole('button', { name: 'Solve (both methods)' }).click();
+    const shimmer = page.locator('.solution[data-method="shimmer"]');
+    const best = page.locator('.solution[data-method="best"]');
+    await best.locator('table.params-table').waitFor({ timeout: 60000 });
+    await shimmer.locator('table.params-table').waitFor();
+    assert.equal(await bar.evaluate((b) => b.value), await bar.evaluate((b) => b.max));
+    // Quality figures with units, uncertainties for the best method, the change from the device.
+    assert.ok(await shimmer.locator('tr[data-figure="norm_error_rms_pct"] td').textContent().then((t) => / %$/.test(t.trim())));
+    assert.ok((await best.locator('tr[data-figure]').count()) > 3);
+    assert.ok((await best.locator('.params-table .sd').count()) >= 9, 'the best method shows its uncertainties');
+    await best.locator('table.moved-table').waitFor();
+    // The best estimate was solved last: it is the application's parameters, not on the device.
+    assert.equal(await best.getAttribute('data-applied'), 'true');
+    assert.equal(await shimmer.getAttribute('data-applied'), 'false');
+    const params = page.locator('.sensor-params');
+    await params.locator('.differs-line[data-differs="true"]').waitFor();
+    assert.match(await params.locator('.differs-line').textContent(), /Not on the device yet/);
+    assert.ok((await params.locator('[data-testid="params-app"] td.differs').count()) > 0);
+    assert.match(await params.locator('[data-testid="params-app"] td.differs').first().textContent(), /≠/);
+    assert.equal(await page.locator('.run-state').getAttribute('data-run-state'), 'applied');
+    await screenshot(page, 'sensor-solutions');
+
+    // Apply the Shimmer method, then the best estimate again.
+    await shimmer.getByRole('button', { name: 'Apply shimmer method' }).click();
+    await until(async () => (await shimmer.getAttribute('data-applied')) === 'true', { what: 'shimmer applied' });
+    assert.equal(await best.getAttribute('data-applied'), 'false');
+    const app = await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'app' });
+    assert.equal(app.sensors[0].origin, 'shimmer');
+
+    // Write the best estimate: applied, written, read back.
+    await best.getByRole('button', { name: 'Write to device' }).click();
+    await best.locator('.stored-note, .error-box').first().waitFor({ timeout: 60000 });
+    assert.equal(await best.locator('.error-box').count(), 0, await best.innerText());
+    await best.locator('.stored-note', { hasText: 'Stored on device ✓ (read back)' }).waitFor();
+    assert.equal(await best.getAttribute('data-applied'), 'true');
+    await params.locator('.differs-line[data-differs="false"]').waitFor();
+    assert.equal(await params.locator('td.differs').count(), 0);
+    assert.equal(await page.locator('.run-state').getAttribute('data-run-state'), 'stored');
+    // What the page shows as the device's is what the device holds.
+    const onDevice = await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'device' });
+    const shownOffset = await params.locator('[data-testid="params-device"] td[data-param="offset"] .value').allTextContents();
+    assert.deepEqual(shownOffset.map(Number), onDevice.parameters.offset);
+
+    const violations = await axeViolations(page);
+    assert.deepEqual(violations, []);
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await page.context().close();
+  }
 });
 
 test('six faces by only moving the device (automatic capture, shuffled order)', async () => {
@@ -154,22 +166,30 @@ test('six faces by only moving the device (automatic capture, shuffled order)', 
   // The device already lies on the first face when the run starts: that one goes by itself too.
   await place(order[0]);
   const page = await openTab();
-  assert.equal(await page.getByLabel('Automatic capture').isChecked(), true, 'automatic capture is on by default');
-  await startRun(page);
-  let n = 0;
-  for (const face of order) {
-    await place(face);
-    await until(async () => (await card(page, face).getAttribute('data-state')) === 'captured', { timeoutMs: 30000, what: `${face} captured by itself (order ${order.join(' ')})` });
-    n++;
-    assert.equal(await page.locator('.face-count').getAttribute('data-captured'), String(n));
+  try {
+    assert.equal(await page.getByLabel('Automatic capture').isChecked(), true, 'automatic capture is on by default');
+    await startRun(page);
+    let n = 0;
+    for (const face of order) {
+      await place(face);
+      await until(async () => (await card(page, face).getAttribute('data-state')) === 'captured', { timeoutMs: 30000, what: `${face} captured by itself (order ${order.join(' ')})` });
+      n++;
+      assert.equal(await page.locator('.face-count').getAttribute('data-captured'), String(n));
+    }
+    // An extra pose for the best method, by its button.
+    await daemon.control.send('pose 0 25 -35 10');
+    await daemon.control.send('wait-idle 0');
+    await page.getByRole('button', { name: 'Capture a pose' }).click();
+    await page.locator('.pose-count[data-pose-count="1"]').waitFor({ timeout: 30000 });
+    await page.getByRole('button', { name: 'Solve (both methods)' }).click();
+    await page.locator('.solution[data-method="best"] table.params-table').waitFor({ timeout: 60000 });
+    // The same device solved again: the application holds the new best estimate; the device's
+    // values from the first calibration may well be the same at its resolution (whole counts).
+    await until(async () => (await page.locator('.solution[data-method="best"]').getAttribute('data-applied')) === 'true', { what: 'the best estimate applied' });
+    assert.equal(await page.locator('.run-state').getAttribute('data-run-state'), 'applied');
+    assert.match(await page.locator('.run-state').textContent(), /best estimate is the application’s parameters/);
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await page.context().close();
   }
-  await page.getByRole('button', { name: 'Solve (both methods)' }).click();
-  await page.locator('.solution[data-method="best"] table.params-table').waitFor({ timeout: 60000 });
-  // The same device solved again: the application holds the new best estimate; the device's
-  // values from the first calibration may well be the same at its resolution (whole counts).
-  await until(async () => (await page.locator('.solution[data-method="best"]').getAttribute('data-applied')) === 'true', { what: 'the best estimate applied' });
-  assert.equal(await page.locator('.run-state').getAttribute('data-run-state'), 'applied');
-  assert.match(await page.locator('.run-state').textContent(), /best estimate is the application’s parameters/);
-  assert.deepEqual(page.errors, []);
-  await page.context().close();
 });

@@ -594,20 +594,29 @@ export function mount(root, { app, device, sensor }) {
     replace(storedEl, lastWrite && storedVerified(lastWrite) ? h('span', { class: 'ok-note stored-note' }, 'Stored on device ✓ (read back)') : null);
   }
 
+  // Reads both sides again. A caller awaiting it sees the newest values: when a later read
+  // overtook this one, the promise follows that read.
   let paramsSeq = 0;
-  async function refreshParams() {
+  let paramsLatest = null;
+  function refreshParams() {
     const my = ++paramsSeq;
-    const [a, dv] = await Promise.allSettled([
-      app.rpc.call('params.get', { device, sensor, source: 'app' }),
-      app.rpc.call('params.get', { device, sensor, source: 'device' }),
-    ]);
-    if (my !== paramsSeq || disposed) return;
-    appP = a.status === 'fulfilled' ? a.value.sensors?.[0] || null : null;
-    devP = dv.status === 'fulfilled' ? dv.value : null;
-    paramsError = a.status === 'rejected' ? a.reason : dv.status === 'rejected' ? dv.reason : null;
-    renderParams();
-    renderSolutions();
-    renderStage();
+    const p = (async () => {
+      const [a, dv] = await Promise.allSettled([
+        app.rpc.call('params.get', { device, sensor, source: 'app' }),
+        app.rpc.call('params.get', { device, sensor, source: 'device' }),
+      ]);
+      if (disposed) return undefined;
+      if (my !== paramsSeq) return paramsLatest;
+      appP = a.status === 'fulfilled' ? a.value.sensors?.[0] || null : null;
+      devP = dv.status === 'fulfilled' ? dv.value : null;
+      paramsError = a.status === 'rejected' ? a.reason : dv.status === 'rejected' ? dv.reason : null;
+      renderParams();
+      renderSolutions();
+      renderStage();
+      return undefined;
+    })();
+    paramsLatest = p;
+    return p;
   }
   let paramsTimer = null;
   function refreshParamsSoon() {
