@@ -150,6 +150,7 @@ test('a tumble fills the sphere; the arrow and the words follow what is missing;
   assert.ok(await w.locator('svg.coverage-map rect.bin[data-level="2"], svg.coverage-map rect.bin[data-level="3"]').count() >= 65);
   assert.match(await w.locator('.step-result').textContent(), /rotate-xyz: \d+ % of the sphere covered/);
   assert.deepEqual(watcher.errors, []);
+  await screenshot(watcher, 'sensor-mag-nowebgl');
 });
 
 test('the sphere turns by keyboard', async () => {

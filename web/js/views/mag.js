@@ -91,6 +91,7 @@ class SphereFit {
     this.min = new Float64Array(3);
     this.max = new Float64Array(3);
     this.A = new Float64Array(20);
+    this.row = new Float64Array(4);
     this.reset();
   }
   reset() {
@@ -105,7 +106,11 @@ class SphereFit {
     this.sumNorm = 0;
   }
   add(x, y, z) {
-    const row = [x, y, z, 1];
+    const row = this.row;
+    row[0] = x;
+    row[1] = y;
+    row[2] = z;
+    row[3] = 1;
     const w = x * x + y * y + z * z;
     for (let i = 0; i < 4; i++) {
       this.t[i] += row[i] * w;
@@ -330,6 +335,7 @@ class SphereView {
 
     this.tmpA = new THREE.Vector3();
     this.tmpB = new THREE.Vector3();
+    this.tmpC = new THREE.Vector3();
     this.yAxis = new THREE.Vector3(0, 1, 0);
     this.zAxis = new THREE.Vector3(0, 0, 1);
 
@@ -431,7 +437,7 @@ class SphereView {
     const n = ARC_POINTS - 1;
     this.tmpB.set(this.arcPositions[n * 3], this.arcPositions[n * 3 + 1], this.arcPositions[n * 3 + 2]);
     this.tmpA.set(to[0] * R, to[1] * R, to[2] * R);
-    const dir = this.tmpA.clone().sub(this.tmpB).normalize();
+    const dir = this.tmpC.copy(this.tmpA).sub(this.tmpB).normalize();
     this.head.position.copy(this.tmpB).add(this.tmpA).multiplyScalar(0.5);
     this.head.quaternion.setFromUnitVectors(this.yAxis, dir);
     this.head.visible = true;
@@ -591,6 +597,7 @@ export function mount(root, ctx) {
   rot.spread = h('output', { class: 'fit-error' }, '–');
   rot.overflow = h('p', { class: 'warn-note', hidden: true });
   rot.readings = h('output', { class: 'readings' }, '0');
+  rot.poles = h('output', { class: 'poles-reached' }, '–');
   rot.missingList = h('ul', { class: 'missing-list' });
   rot.arrowWords = h('p', { class: 'arrow-words', 'data-arrow-target': '' });
   rot.poleRows = POLES.map((name) => {
@@ -652,6 +659,7 @@ export function mount(root, ctx) {
       h('div', { class: 'sphere-side' },
         h('div', { class: 'figures' },
           h('div', { class: 'figure' }, h('span', { class: 'figure-label' }, 'Sphere covered'), h('span', { class: 'figure-value' }, rot.coverage, rot.target)),
+          h('div', { class: 'figure' }, h('span', { class: 'figure-label' }, `Axis directions within ${POLE_GAP_TARGET_DEG}°`), h('span', { class: 'figure-value' }, rot.poles, h('span', { class: 'note' }, ' of 6'))),
           h('div', { class: 'figure' }, h('span', { class: 'figure-label' }, 'Field-length spread (fit RMS)'), h('span', { class: 'figure-value' }, rot.spread)),
           h('div', { class: 'figure' }, h('span', { class: 'figure-label' }, 'Readings shown'), h('span', { class: 'figure-value' }, rot.readings))),
         h('h4', {}, 'Still missing'),
@@ -750,7 +758,8 @@ export function mount(root, ctx) {
   let count = 0; // readings in the buffer (at most CAPACITY)
   let next = 0; // where the next reading goes
   let pendingFrom = 0, pendingCount = 0; // readings not yet uploaded
-  let lastP = null; // the latest reading in the frame
+  const lastReading = new Float64Array(3);
+  let lastP = null; // the latest reading in the frame (lastReading once there is one)
   const current = [0, 0, 0];
   let currentDir = null;
   let sub = null;
@@ -785,7 +794,10 @@ export function mount(root, ctx) {
       const y = a[0][1] * sx + a[1][1] * sy + a[2][1] * sz;
       const z = a[0][2] * sx + a[1][2] * sy + a[2][2] * sz;
       fit.add(x, y, z);
-      lastP = [x, y, z];
+      lastReading[0] = x;
+      lastReading[1] = y;
+      lastReading[2] = z;
+      lastP = lastReading;
       // The points are those of the rotation (between steps only the marker moves).
       if (active !== 'rotate-xyz') continue;
       buf[next * 3] = x;
@@ -910,6 +922,7 @@ export function mount(root, ctx) {
       }
     }
     if (Array.isArray(l.pole_gap_deg) && l.pole_gap_deg.length === 6) {
+      text(rot.poles, String(l.pole_gap_deg.filter((g) => g <= POLE_GAP_TARGET_DEG).length));
       l.pole_gap_deg.forEach((g, i) => {
         const r = rot.poleRows[i];
         text(r.gap, `${g.toFixed(0)}°`);
@@ -957,10 +970,10 @@ export function mount(root, ctx) {
     // Following: the camera eases towards the middle of the arrow (or the current direction).
     if (rot.follow.checked && active === 'rotate-xyz' && view.ok && (currentDir || arrowTarget)) {
       const a = currentDir || arrowTarget.dir, b = arrowTarget ? arrowTarget.dir : a;
-      const m = [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
-      const n = Math.hypot(...m);
+      const mx = a[0] + b[0], my = a[1] + b[1], mz = a[2] + b[2];
+      const n = Math.hypot(mx, my, mz);
       if (n > 1e-3) {
-        const az = Math.atan2(m[1], m[0]), el = Math.asin(Math.max(-1, Math.min(1, m[2] / n))) * 0.8;
+        const az = Math.atan2(my, mx), el = Math.asin(Math.max(-1, Math.min(1, mz / n))) * 0.8;
         let dAz = az - view.azimuth;
         dAz = Math.atan2(Math.sin(dAz), Math.cos(dAz));
         const dEl = el - view.elevation;
@@ -995,6 +1008,7 @@ export function mount(root, ctx) {
       rot.progress.clear();
       text(rot.coverage, '–');
       text(rot.spread, '–');
+      text(rot.poles, '–');
       replace(rot.missingList);
       showTarget();
     }
