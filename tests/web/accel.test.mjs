@@ -193,3 +193,27 @@ test('six faces by only moving the device (automatic capture, shuffled order)', 
     await page.context().close();
   }
 });
+
+test('the wide-range accelerometer: a dropped link during a capture is said at its face, and the face is captured once the device is back', async () => {
+  await place('y-');
+  const page = await openPage(browser, `${daemon.url}#/device/sim-1/wrAccel`);
+  try {
+    await page.locator('#link-status[data-status="open"]').waitFor();
+    await page.locator('.face-card').first().waitFor();
+    assert.match(await page.locator('.sensor-run h2').textContent(), /wide-range accelerometer/);
+    await startRun(page);
+    // Automatic capture begins y- by itself; the link drops while it captures.
+    await until(async () => (await card(page, 'y-').getAttribute('data-state')) === 'capturing', { timeoutMs: 20000, what: 'y- capturing' });
+    await daemon.control.send('fault 0 drop');
+    const error = card(page, 'y-').locator('.error-box');
+    await error.waitFor({ timeout: 30000 });
+    assert.match(await error.getAttribute('data-error'), /linkLost/);
+    assert.match(await error.textContent(), /What to do: /);
+    // The device reconnects by itself and the face is captured without a click.
+    await until(async () => (await card(page, 'y-').getAttribute('data-state')) === 'captured', { timeoutMs: 60000, what: 'y- captured after the reconnection' });
+    assert.equal(await card(page, 'y-').locator('.error-box').count(), 0);
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await page.context().close();
+  }
+});

@@ -308,7 +308,8 @@ export function mount(el, ctx) {
   let pendingBegin = null; // the step whose beginStep call is in flight
   let settledSince = 0; // performance.now() since the device rests on liveFace
   let settledFace = null;
-  let blockedFace = null; // automatic capture of this face failed: wait until the device moves
+  let blockedFace = null; // automatic capture of this face failed on the face: wait until the device moves
+  let blockedUntil = 0; // after any failure of an automatic capture, a pause before the next
   let faceStepAvailable = false;
   const errors = new Map(); // step -> error shown at its card
   let disposed = false;
@@ -461,7 +462,7 @@ export function mount(el, ctx) {
     if (activeStep()) return;
     const f = settledFace;
     if (!f || performance.now() - settledSince < AUTO_SETTLE_MS) return;
-    if (captured().has(f) || blockedFace === f) return;
+    if (captured().has(f) || blockedFace === f || performance.now() < blockedUntil) return;
     begin(f, { auto: true });
   }
 
@@ -478,12 +479,19 @@ export function mount(el, ctx) {
       localActive = { step: r?.step || (useFace ? 'face' : step), at: performance.now() };
       if (r && r.completed && r.summary) localActive = null;
     } catch (e) {
-      if (auto) blockedFace = step;
+      if (auto) noteAutoFailure(step, e.errorName);
       errors.set(step, e);
     } finally {
       pendingBegin = null;
       render();
     }
+  }
+
+  // A failed automatic capture is not begun again at once: after a face problem (wrongFace,
+  // deviceMoved) only once the device has moved; after anything else (linkLost, ...) a pause.
+  function noteAutoFailure(step, code) {
+    blockedUntil = performance.now() + 4000;
+    if (code === 'wrongFace' || code === 'deviceMoved') blockedFace = step;
   }
 
   // ---- rendering -------------------------------------------------------------------------
@@ -665,7 +673,7 @@ export function mount(el, ctx) {
           errors.set(FACES.includes(target) || target === 'pose' ? target : e.step, { errorName: e.error?.code, message: e.error?.message, hint: e.error?.hint });
           localActive = null;
           progress = null;
-          if (autoBox.checked) blockedFace = target;
+          if (autoBox.checked) noteAutoFailure(target, e.error?.code);
           ctx.app.announce(`${target} not captured: ${e.error?.message || 'failed'}`);
           break;
         }

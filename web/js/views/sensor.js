@@ -148,6 +148,7 @@ export function mount(root, { app, device, sensor }) {
   let solving = null; // the method being solved
   let lastWrite = null; // parameters written from the parameters panel and read back
   let deviceSignature = '';
+  let capturedCount = null; // a solve error concerns the steps captured when it was made
 
   // ---- the run ---------------------------------------------------------------------------
   const startBtn = h('button', { type: 'button', class: 'primary', 'data-action': 'start-run' }, 'Start calibration');
@@ -660,6 +661,11 @@ export function mount(root, { app, device, sensor }) {
         const run = s.runs.get(key);
         const d = s.devices.get(device);
         const connected = d && (d.state === 'connected' || d.state === 'streaming');
+        const count = run ? `${run.run}|${run.completed_steps.length}` : null;
+        if (count !== capturedCount) {
+          if (capturedCount !== null) solveOutcome.clear();
+          capturedCount = count;
+        }
         startBtn.disabled = !connected || app.heldByOther(d);
         text(startBtn, run ? 'Start again' : 'Start calibration');
         text(runInfo, run
