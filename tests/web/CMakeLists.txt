@@ -13,5 +13,9 @@ foreach(test_file ${WEB_TESTS})
       SHIMMERCAL_CHROMIUM=${SHIMMERCAL_CHROMIUM}
       SHIMMERCAL_WEB_ARTIFACTS=${CMAKE_CURRENT_BINARY_DIR}/artifacts
       ${CMAKE_CURRENT_SOURCE_DIR}/run-test ${test_file})
-  set_tests_properties(web.${name} PROPERTIES TIMEOUT 600 LABELS web SKIP_RETURN_CODE 77 RESOURCE_LOCK browser_${name})
+  set_tests_properties(web.${name} PROPERTIES TIMEOUT 600 LABELS web SKIP_RETURN_CODE 77)
 endforeach()
+# The responsiveness figures are only meaningful on an otherwise idle machine.
+if(TEST web.perf)
+  set_tests_properties(web.perf PROPERTIES RUN_SERIAL TRUE)
+endif()
