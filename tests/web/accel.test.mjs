@@ -133,7 +133,7 @@ async function startRun(page) {
     await screenshot(page, 'sensor-solutions');
 
     // Apply the Shimmer method, then the best estimate again.
-    await shimmer.getByRole('button', { name: 'Apply shimmer method' }).click();
+    await shimmer.getByRole('button', { name: 'Apply Shimmer method' }).click();
     await until(async () => (await shimmer.getAttribute('data-applied')) === 'true', { what: 'shimmer applied' });
     assert.equal(await best.getAttribute('data-applied'), 'false');
     const app = await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'app' });

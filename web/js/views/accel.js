@@ -375,8 +375,8 @@ export function mount(el, ctx) {
         h('div', { class: 'accel-controls' },
           h('h3', {}, 'Six faces'),
           h('p', { class: 'note' }, 'Lay the device on a flat, steady surface with each face up in turn, in any order, and keep your hands off it for about 3 s. Each picture shows the case lying that way: the marked axis points up.'),
-          h('div', { class: 'auto-capture' }, autoBox, ' ', h('label', { for: `auto-capture-${sensor}` }, 'Automatic capture'),
-            h('span', { class: 'note' }, ': a face is captured as soon as the device rests on it (no click needed)')),
+          h('div', { class: 'auto-capture' }, autoBox, h('label', { for: `auto-capture-${sensor}` }, 'Automatic capture'),
+            h('span', { class: 'note' }, '(a face is captured as soon as the device rests on it; no click needed)')),
           autoNote, countEl)),
       grid,
       h('p', { class: 'note case-legend' }, 'In the pictures the blue axis points up; the white button and the green LED are on the +z side, the yellow dock connector on the −x end.'),
@@ -508,7 +508,7 @@ export function mount(el, ctx) {
       liveFaceEl.dataset.liveFace = v.face || '';
       text(liveTiltEl, Number.isFinite(v.tilt) ? `${Math.round(v.tilt)}° from level` : '');
       liveStillEl.dataset.still = v.still ? 'still' : 'moving';
-      text(liveStillEl.querySelector('.still-icon'), v.still ? '●' : '〰');
+      text(liveStillEl.querySelector('.still-icon'), v.still ? '●' : '≈');
       text(liveStillEl.querySelector('.still-word'), v.still ? 'still' : 'moving');
       text(liveSourceEl, `from ${v.source}`);
       const pictureFace = v.face || null;

@@ -23,8 +23,8 @@ const PROCEDURES = {
 };
 
 const METHODS = [
-  { id: 'shimmer', label: 'Shimmer method', about: 'the manual’s formulas (Appendix III and IV)' },
-  { id: 'best', label: 'Best estimate', about: 'a fit of every sample, with uncertainties' },
+  { id: 'shimmer', label: 'Shimmer method', name: 'Shimmer method', about: 'the manual’s formulas (Appendix III and IV)' },
+  { id: 'best', label: 'Best estimate', name: 'best estimate', about: 'a fit of every sample, with uncertainties' },
 ];
 const METHOD_LABEL = { shimmer: 'Shimmer method', best: 'best estimate', manual: 'manual entry', device: 'the device’s values' };
 const AXES = ['x', 'y', 'z'];
@@ -51,6 +51,9 @@ function fmt(kind, x) {
   const t = s.includes('.') ? s.replace(/0+$/, '').replace(/\.$/, '') : s;
   return t === '-0' ? '0' : t;
 }
+
+// A standard deviation to two significant digits, without an exponent down to 1e-5.
+const sdText = (u) => (u !== 0 && Math.abs(u) < 1e-5 ? u.toExponential(1) : String(Number(u.toPrecision(2))));
 
 // The value of (kind, i, j) in a parameters object.
 const valueAt = (p, kind, i, j) => (kind === 'alignment' ? p?.alignment?.[i]?.[j] : p?.[kind]?.[i]);
@@ -84,7 +87,7 @@ function paramsTable(sensor, params, { caption, compare = null, sd = null, testi
     return h('td', attrs,
       differs ? h('span', { class: 'diff-mark', 'aria-hidden': 'true' }, '≠ ') : null,
       h('span', { class: 'value' }, fmt(kind, v)),
-      typeof u === 'number' ? h('span', { class: 'sd' }, ` ± ${num(u, 2)}`) : null,
+      typeof u === 'number' ? h('span', { class: 'sd' }, ` ± ${sdText(u)}`) : null,
       differs ? h('span', { class: 'visually-hidden' }, ' (differs from the device)') : null);
   };
   const unitOf = { offset: 'counts', sensitivity: SENSITIVITY_UNIT[sensor], alignment: '' };
@@ -313,13 +316,22 @@ export function mount(root, { app, device, sensor }) {
     const s = res.solution;
     col.append(paramsTable(sensor, s.parameters, { caption: 'Parameters', sd: s.uncertainty || null, testid: `solution-params-${m.id}` }));
     if (s.uncertainty) col.append(h('p', { class: 'note' }, '± one standard deviation (the best method’s uncertainty).'));
-    col.append(h('h4', {}, 'Quality'),
-      h('table', { class: 'figures-table' },
-        h('caption', { class: 'visually-hidden' }, `Quality figures of the ${meta.label}`),
-        h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Figure'), h('th', { scope: 'col' }, 'Value'))),
-        h('tbody', {}, (s.quality || []).map((f) => h('tr', { 'data-figure': f.name },
-          h('th', { scope: 'row' }, f.description ? f.description[0].toUpperCase() + f.description.slice(1) : f.name, h('span', { class: 'figure-name' }, ` ${f.name}`)),
-          h('td', {}, num(f.value, 3), f.unit ? ` ${f.unit}` : ''))))));
+    // The figures of the whole solution first; those of each face (or step) folded below.
+    const quality = s.quality || [];
+    const perStep = quality.filter((f) => /^(face|step|turn|pose)_[^_]+_/.test(f.name));
+    const overall = quality.filter((f) => !perStep.includes(f));
+    const figuresTable = (list, caption) => h('table', { class: 'figures-table' },
+      h('caption', { class: 'visually-hidden' }, caption),
+      h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Figure'), h('th', { scope: 'col' }, 'Value'))),
+      h('tbody', {}, list.map((f) => h('tr', { 'data-figure': f.name },
+        h('th', { scope: 'row' }, f.description ? f.description[0].toUpperCase() + f.description.slice(1) : f.name, h('span', { class: 'figure-name' }, ` ${f.name}`)),
+        h('td', {}, num(f.value, 3), f.unit ? ` ${f.unit}` : '')))));
+    col.append(h('h4', {}, 'Quality'), figuresTable(overall, `Quality figures of the ${meta.label}`));
+    if (perStep.length) {
+      col.append(h('details', { class: 'per-step' },
+        h('summary', {}, `Per face (${perStep.length} figures)`),
+        figuresTable(perStep, `Quality figures of each face, ${meta.label}`)));
+    }
     const warnings = s.warnings || [];
     col.append(h('h4', {}, 'Warnings'), warnings.length
       ? h('ul', { class: 'warnings' }, warnings.map((w) => h('li', { 'data-warning': w.code },
@@ -328,7 +340,7 @@ export function mount(root, { app, device, sensor }) {
         h('p', { class: 'error-code' }, `(${w.code})`))))
       : h('p', { class: 'note' }, 'None.'));
     if (devP?.parameters) col.append(movement(sensor, s.parameters, devP.parameters));
-    const applyBtn = h('button', { type: 'button', 'data-action': 'apply', 'data-method': m.id, disabled: applied }, applied ? `${meta.label} applied` : `Apply ${meta.label.toLowerCase()}`);
+    const applyBtn = h('button', { type: 'button', 'data-action': 'apply', 'data-method': m.id, disabled: applied }, applied ? `${meta.label} applied` : `Apply ${meta.name}`);
     const writeBtn = h('button', { type: 'button', class: 'primary', 'data-action': 'write', 'data-method': m.id, disabled: stored }, 'Write to device');
     applyBtn.addEventListener('click', () => runAction(applyBtn, methodOutcome[m.id], () => apply(m.id), { busyText: 'Applying…' }));
     writeBtn.addEventListener('click', () => runAction(writeBtn, methodOutcome[m.id], () => writeMethod(m.id), { busyText: 'Writing…' }));
