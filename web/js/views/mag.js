@@ -11,9 +11,9 @@
 //   (core/calibration/field_sphere: the datasheet gains and alignment, centre and radius fitted).
 // - The points are the raw magnetometer counts from streams.js (decimated to about 50 Hz),
 //   put in the same case frame with the chip's datasheet parameters (params.get source
-//   defaults) and centred and scaled by a running least-squares sphere fit: preallocated
-//   buffers, a draw range, and the fit's centre and scale as the object's transform, so no
-//   reading is ever moved or allocated again.
+//   defaults) and turned into directions by a running least-squares sphere fit, the model of
+//   the daemon's live fit (so they fall in the daemon's regions): preallocated buffers and a
+//   draw range; when the fit moves, the directions are computed again in place.
 // - The 3D view needs WebGL (three.js); without it the view says so, and the 2D map of the same
 //   grid (an SVG, also there for screen readers and keyboards) shows the coverage and the target.
 import * as THREE from '../../vendor/three/three.module.js';
@@ -300,8 +300,8 @@ class SphereView {
       this.scene.add(plus, minus);
     }
 
-    // The readings: a preallocated buffer drawn up to its count; the running fit's centre and
-    // scale are the object's transform.
+    // The readings as field directions on the unit sphere (above the grid, whatever the
+    // field-length spread): a preallocated buffer drawn up to its count.
     this.positions = new Float32Array(CAPACITY * 3);
     this.pointsGeom = new THREE.BufferGeometry();
     this.pointsAttr = new THREE.BufferAttribute(this.positions, 3);
@@ -379,8 +379,9 @@ class SphereView {
     this.dirty = true;
   }
 
-  // The readings changed: count and the fit's transform.
-  setPoints(count, fit, uploadFrom, uploadCount) {
+  // The readings changed: their count, and the range of `positions` to upload (all when the
+  // fit moved every point).
+  setPoints(count, uploadFrom, uploadCount) {
     if (!this.ok) return;
     this.pointsGeom.setDrawRange(0, count);
     if (uploadCount > 0) {
@@ -388,9 +389,6 @@ class SphereView {
       this.pointsAttr.addUpdateRange(uploadFrom * 3, uploadCount * 3);
       this.pointsAttr.needsUpdate = true;
     }
-    const s = 1 / (fit.radius || 1);
-    this.points.scale.setScalar(s);
-    this.points.position.set(-fit.centre[0] * s, -fit.centre[1] * s, -fit.centre[2] * s);
     this.dirty = true;
   }
 
@@ -754,7 +752,9 @@ export function mount(root, ctx) {
   });
 
   const fit = new SphereFit();
-  const raw = new Float32Array(CAPACITY * 3); // the view's copy is view.positions; this is for the fallback
+  const raw = new Float32Array(CAPACITY * 3); // the readings in the case frame (unscaled)
+  const shown = view.ok ? view.positions : new Float32Array(CAPACITY * 3); // their directions
+  const shownFit = [0, 0, 0, 0]; // the fit the directions were computed with: centre, radius
   let count = 0; // readings in the buffer (at most CAPACITY)
   let next = 0; // where the next reading goes
   let pendingFrom = 0, pendingCount = 0; // readings not yet uploaded
@@ -774,10 +774,18 @@ export function mount(root, ctx) {
     pendingCount = 0;
     lastP = null;
     currentDir = null;
-    view.setPoints(0, fit, 0, 0);
+    view.setPoints(0, 0, 0);
     view.setCurrent(null);
     text(rot.readings, '0');
     requestFrame();
+  }
+
+  const dirTmp = [0, 0, 0];
+  function directionAt(i) {
+    fit.direction(raw[i * 3], raw[i * 3 + 1], raw[i * 3 + 2], dirTmp);
+    shown[i * 3] = dirTmp[0];
+    shown[i * 3 + 1] = dirTmp[1];
+    shown[i * 3 + 2] = dirTmp[2];
   }
 
   function onBatch(batch, stream) {
@@ -785,7 +793,6 @@ export function mount(root, ctx) {
     const ix = stream.channels.indexOf('magX'), iy = stream.channels.indexOf('magY'), iz = stream.channels.indexOf('magZ');
     if (ix < 0 || iy < 0 || iz < 0) return;
     const k = frame.k, a = frame.a;
-    const buf = view.ok ? view.positions : raw;
     for (const row of batch.samples) {
       const sx = row[ix] / k[0], sy = row[iy] / k[1], sz = row[iz] / k[2];
       if (!Number.isFinite(sx + sy + sz)) continue;
@@ -800,9 +807,10 @@ export function mount(root, ctx) {
       lastP = lastReading;
       // The points are those of the rotation (between steps only the marker moves).
       if (active !== 'rotate-xyz') continue;
-      buf[next * 3] = x;
-      buf[next * 3 + 1] = y;
-      buf[next * 3 + 2] = z;
+      raw[next * 3] = x;
+      raw[next * 3 + 1] = y;
+      raw[next * 3 + 2] = z;
+      directionAt(next);
       if (pendingCount === 0) pendingFrom = next;
       pendingCount++;
       next = (next + 1) % CAPACITY;
@@ -952,10 +960,21 @@ export function mount(root, ctx) {
     if (now - refitAt > 250 && fit.n) {
       refitAt = now;
       fit.solve();
+      // A fit that moved by more than 0.5 % of the radius moves every direction.
+      const moved = Math.hypot(fit.centre[0] - shownFit[0], fit.centre[1] - shownFit[1], fit.centre[2] - shownFit[2]) + Math.abs(fit.radius - shownFit[3]);
+      if (count && moved > 0.005 * fit.radius) {
+        for (let i = 0; i < count; i++) directionAt(i);
+        pendingFrom = 0;
+        pendingCount = count;
+      }
+      shownFit[0] = fit.centre[0];
+      shownFit[1] = fit.centre[1];
+      shownFit[2] = fit.centre[2];
+      shownFit[3] = fit.radius;
     }
-    if (pendingCount || lastP) {
-      view.setPoints(count, fit, pendingFrom, Math.min(pendingCount, CAPACITY - pendingFrom));
-      if (pendingFrom + pendingCount > CAPACITY) view.setPoints(count, fit, 0, CAPACITY);
+    if (pendingCount) {
+      if (pendingFrom + pendingCount > CAPACITY) view.setPoints(count, 0, CAPACITY);
+      else view.setPoints(count, pendingFrom, pendingCount);
       pendingCount = 0;
       text(rot.readings, String(count));
     }
