@@ -316,9 +316,9 @@ export function mount(root, { app, device, sensor }) {
     const s = res.solution;
     col.append(paramsTable(sensor, s.parameters, { caption: 'Parameters', sd: s.uncertainty || null, testid: `solution-params-${m.id}` }));
     if (s.uncertainty) col.append(h('p', { class: 'note' }, '± one standard deviation (the best method’s uncertainty).'));
-    // The figures of the whole solution first; those of each face (or step) folded below.
+    // The figures of the whole solution first; those of each face folded below.
     const quality = s.quality || [];
-    const perStep = quality.filter((f) => /^(face|step|turn|pose)_[^_]+_/.test(f.name));
+    const perStep = quality.filter((f) => /^face_[xyz][+-]_/.test(f.name));
     const overall = quality.filter((f) => !perStep.includes(f));
     const figuresTable = (list, caption) => h('table', { class: 'figures-table' },
       h('caption', { class: 'visually-hidden' }, caption),
