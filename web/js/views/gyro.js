@@ -58,7 +58,7 @@ for (const a of [0, 1, 2]) {
 }
 
 // Friendly names of the step summaries' figures (the description is the fallback).
-const FIGURE_LABEL = {
+export const FIGURE_LABEL = {
   turn_deg: 'Turned about the axis',
   rotation_deg: 'Whole rotation',
   cross_axis_pct: 'Rotation off the axis',

@@ -21,7 +21,7 @@ import { h, replace, text } from '../dom.js';
 import { num } from '../format.js';
 import { Outcome, runAction, figure } from '../components.js';
 import * as streams from '../streams.js';
-import { stillIndicator, progressLine, stepSummary, stepError } from './gyro.js';
+import { stillIndicator, progressLine, stepSummary, stepError, FIGURE_LABEL } from './gyro.js';
 
 // SphereCoverage (core/calibration/coverage.hpp).
 const BANDS = 10;
@@ -47,6 +47,10 @@ const STEPS = {
     words: 'Best method, after the rotation: hold the device still in a few different attitudes (resting against a book, a box corner, ...). Press Begin pose for each: it waits until the device is still and captures 2 s. Eight poses bring the heading error below 0.1°.',
   },
 };
+
+// The rotation's summary figures: the closest approach to each axis direction, by name.
+const MAG_LABELS = { ...FIGURE_LABEL };
+for (const p of ['+x', '-x', '+y', '-y', '+z', '-z']) MAG_LABELS[`pole_gap_${p}_deg`] = `Closest to ${p.replace('-', '−')}`;
 
 export function binOf(u) {
   const band = Math.min(BANDS - 1, Math.max(0, Math.floor((u[2] + 1) * 0.5 * BANDS)));
@@ -608,6 +612,10 @@ export function mount(root, ctx) {
     h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Direction'), h('th', { scope: 'col' }, 'Closest'), h('th', { scope: 'col' }, 'Reached'))),
     h('tbody', {}, rot.poleRows.map((r) => r.tr)));
   rot.map = coverageMap(`${sensor}-${Math.random().toString(36).slice(2, 8)}`);
+  rot.mapBox = h('div', { class: 'map-box' },
+    h('h4', {}, 'Map of the sphere'),
+    h('p', { class: 'note' }, 'Equal-area map of the daemon’s 100 regions: longitude across (−x at the edges, +x in the middle), z up. Hatched: no reading yet.'),
+    rot.map.el);
   rot.viewBox = h('div', { class: 'sphere-box' });
   rot.viewNote = h('p', { class: 'note sphere-note' });
   rot.viewport = h('div', {
@@ -662,9 +670,7 @@ export function mount(root, ctx) {
           h('div', { class: 'figure' }, h('span', { class: 'figure-label' }, 'Readings shown'), h('span', { class: 'figure-value' }, rot.readings))),
         h('h4', {}, 'Still missing'),
         rot.arrowWords, rot.missingList,
-        h('h4', {}, 'Map of the sphere'),
-        h('p', { class: 'note' }, 'Equal-area map of the daemon’s 100 regions: longitude across (−x at the edges, +x in the middle), z up. Hatched: no reading yet.'),
-        rot.map.el, rot.poleTable)),
+        rot.mapBox, rot.poleTable)),
     rot.outcome.el, rot.result);
 
   // pose
@@ -704,6 +710,10 @@ export function mount(root, ctx) {
     rot.viewport.hidden = true;
     rot.resetView.hidden = true;
     rot.faceArrow.hidden = true;
+    rot.followLabel.hidden = true;
+    // The map takes the 3D view's place.
+    rot.viewport.after(rot.mapBox);
+    rot.map.el.classList.add('large');
     text(rot.viewNote, 'This browser cannot show the 3D sphere (WebGL 2 is not available). The map of the sphere, the figures and the list of missing orientations show the same coverage.');
     rot.viewNote.classList.add('warn-note');
   }
@@ -862,10 +872,11 @@ export function mount(root, ctx) {
   // ---- Live values of the step, and the target of the arrow
 
   let arrowTarget = null; // {dir, words, kind}
+  let coverageTarget = COVERAGE_TARGET_PCT;
   function chooseTarget() {
     const live = lastLive;
     const u = currentDir;
-    if (!live || active !== 'rotate-xyz' && !live.final) return null;
+    if (!live || active !== 'rotate-xyz' && live.final !== 'failed') return null;
     const poles = missingPoles(live);
     const nearest = (list) => list.reduce((best, t) => (!best || (u ? dot(t.dir, u) > dot(best.dir, u) : false) ? t : best), null);
     if (poles.length) {
@@ -905,7 +916,9 @@ export function mount(root, ctx) {
     nowStill.set(e.still);
     rot.progress.set(e.fraction, e.message);
     if (typeof l.coverage_pct === 'number') {
-      const target = e.fraction > 0.02 ? Math.round(l.coverage_pct / e.fraction) : COVERAGE_TARGET_PCT;
+      // The step's fraction is coverage / target, capped at 1.
+      if (e.fraction > 0.02 && e.fraction < 0.999) coverageTarget = Math.round(l.coverage_pct / e.fraction);
+      const target = coverageTarget;
       text(rot.coverage, `${Math.round(l.coverage_pct)} %`);
       rot.coverage.dataset.coverage = String(l.coverage_pct);
       text(rot.target, ` of ${target} %`);
@@ -1028,6 +1041,12 @@ export function mount(root, ctx) {
       text(rot.coverage, '–');
       text(rot.spread, '–');
       text(rot.poles, '–');
+      for (const r of rot.poleRows) {
+        text(r.gap, '–');
+        text(r.ok, '–');
+        delete r.tr.dataset.reached;
+      }
+      rot.map.setPoles([]);
       replace(rot.missingList);
       showTarget();
     }
@@ -1047,8 +1066,9 @@ export function mount(root, ctx) {
     if (step === 'rotate-xyz') {
       text(rot.instruction, '');
       rot.progress.set(1, summary.message);
-      if (lastLive) lastLive = { ...lastLive, final: true };
+      if (lastLive) lastLive = { ...lastLive, final: 'completed' };
       showTarget();
+      finalPoles(summary);
     } else pose.progress.set(1, summary.message);
     renderResult();
     renderNav();
@@ -1060,11 +1080,37 @@ export function mount(root, ctx) {
     if (step === 'rotate-xyz') {
       text(rot.instruction, '');
       text(rot.progress.message, 'The rotation was refused: why, and what to do, below.');
-      if (lastLive) lastLive = { ...lastLive, final: true };
+      if (lastLive) lastLive = { ...lastLive, final: 'failed' };
       showTarget();
     } else text(pose.progress.message, 'The pose was refused: why, and what to do, below.');
     renderResult();
     renderNav();
+  }
+
+  // After the rotation: the closest approaches of its summary (the final fit) replace the live ones.
+  function finalPoles(summary) {
+    const gaps = POLES.map((_, i) => summary.figures?.find((f) => f.name === `pole_gap_${['+x', '-x', '+y', '-y', '+z', '-z'][i]}_deg`)?.value);
+    if (!gaps.every((g) => typeof g === 'number')) return;
+    const far = [];
+    gaps.forEach((g, i) => {
+      const r = rot.poleRows[i];
+      text(r.gap, `${g.toFixed(0)}°`);
+      const ok = g <= POLE_GAP_TARGET_DEG;
+      text(r.ok, ok ? '✓ yes' : '✕ no');
+      r.tr.dataset.reached = String(ok);
+      if (!ok) far.push(`the ${POLES[i]} axis direction (closest ${g.toFixed(0)}°)`);
+    });
+    text(rot.poles, String(gaps.filter((g) => g <= POLE_GAP_TARGET_DEG).length));
+    const covered = summary.figures?.find((f) => f.name === 'coverage_pct')?.value;
+    if (typeof covered === 'number') {
+      text(rot.coverage, `${Math.round(covered)} %`);
+      rot.coverage.dataset.coverage = String(covered);
+    }
+    const spread = summary.figures?.find((f) => f.name === 'fit_error_pct')?.value;
+    if (typeof spread === 'number') text(rot.spread, `${num(spread, 2)} %`);
+    rot.missingKey = null;
+    replace(rot.missingList, far.length ? far.map((w) => h('li', {}, w)) : h('li', { class: 'none' }, 'No axis direction is missing.'));
+    rot.map.setPoles(far.length ? gaps.map((g, pole) => ({ pole, gap: g })).filter((m) => m.gap > POLE_GAP_TARGET_DEG) : []);
   }
 
   function renderResult() {
@@ -1076,7 +1122,7 @@ export function mount(root, ctx) {
       el.dataset.key = key;
       replace(el,
         err ? stepError(err) : null,
-        summary && !err ? stepSummary(summary) : null,
+        summary && !err ? stepSummary(summary, MAG_LABELS) : null,
         summary && err ? h('p', { class: 'note' }, step === 'pose' ? 'The poses captured before are kept.' : 'The earlier rotation of this run is kept.') : null);
     }
   }
