@@ -46,6 +46,7 @@ test('the application beside the device, at the device resolution, in the manual
   assert.match(await panel().locator('.params-info').textContent(), /±2 g.*device’s own values/);
   assert.equal(await panel().locator('.differs-line').getAttribute('data-differs'), 'false');
   assert.equal(await panel().locator('td.differs').count(), 0);
+  assert.equal(await panel().getByRole('button', { name: 'Save to device' }).isDisabled(), true, 'nothing to save');
 });
 
 test('manual entry: a refused value is shown at its field, a valid one goes into the application, marked until saved', async () => {

@@ -581,7 +581,9 @@ export function mount(root, { app, device, sensor }) {
     const d = state.devices.get(device);
     const connected = d && (d.state === 'connected' || d.state === 'streaming');
     const other = app.heldByOther(d);
-    saveBtn.disabled = !connected || other || !appP;
+    // Saving is for values the device does not hold yet.
+    saveBtn.disabled = !connected || other || !appP || !appP.differs_from_device;
+    saveBtn.className = appP?.differs_from_device ? 'primary' : '';
     loadBtn.disabled = !connected || other;
     editBtn.disabled = !connected || other;
     if (!appP && !devP) {
