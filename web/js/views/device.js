@@ -185,6 +185,7 @@ export function mount(root, { app, route }) {
     const tabsKey = `${sensors.join(',')}|${current}`;
     if (els.tablist.dataset.key !== tabsKey) {
       els.tablist.dataset.key = tabsKey;
+      const hadFocus = els.tablist.contains(document.activeElement);
       replace(els.tablist, sensors.map((s) => {
         const tab = h('a', { role: 'tab', id: `tab-${s}`, href: href({ view: 'device', device: r.device, sensor: s }),
           'aria-selected': String(s === current), 'aria-controls': 'sensor-panel', tabindex: s === current ? '0' : '-1', class: 'button' }, SENSOR_LABEL[s]);
@@ -194,11 +195,12 @@ export function mount(root, { app, route }) {
           if (next) {
             ev.preventDefault();
             go({ view: 'device', device: r.device, sensor: next });
-            requestAnimationFrame(() => document.getElementById(`tab-${next}`)?.focus());
           }
         });
         return tab;
       }));
+      // Arrow keys move between tabs: the focus follows to the tab now selected.
+      if (hadFocus && current) document.getElementById(`tab-${current}`)?.focus();
       if (!sensors.length) replace(els.tabpanel, h('p', { class: 'note' }, d.hardware ? 'This device has no sensor shimmercal calibrates.' : 'Connect the device once to see its sensors.'));
     }
     const key = current ? `${r.device}/${current}` : null;
