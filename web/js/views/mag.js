@@ -292,15 +292,16 @@ class SphereView {
     const axisColour = [0xc0392b, 0x1e8449, 0x1f5fa8];
     for (let a = 0; a < 3; a++) {
       const e = [0, 0, 0];
-      e[a] = 1.45;
+      e[a] = 1.25;
       const g = new THREE.BufferGeometry();
       g.setAttribute('position', new THREE.Float32BufferAttribute([0, 0, 0, ...e], 3));
       this.scene.add(new THREE.Line(g, new THREE.LineBasicMaterial({ color: axisColour[a] })));
       const css = `#${axisColour[a].toString(16).padStart(6, '0')}`;
       const plus = labelSprite(`+${'xyz'[a]}`, css);
       plus.position.set(...e.map((v) => v * 1.12));
+      // (−axis labels sit as far out on the other side.)
       const minus = labelSprite(`−${'xyz'[a]}`, css);
-      minus.position.set(...e.map((v) => -v * 0.9));
+      minus.position.set(...e.map((v) => -v * 1.12));
       this.scene.add(plus, minus);
     }
 
@@ -461,7 +462,7 @@ class SphereView {
   render() {
     if (!this.ok || !this.dirty) return;
     this.dirty = false;
-    const d = 4.1;
+    const d = 4.4;
     const ce = Math.cos(this.elevation);
     this.camera.position.set(d * ce * Math.cos(this.azimuth), d * ce * Math.sin(this.azimuth), d * Math.sin(this.elevation));
     this.camera.lookAt(0, 0, 0);
