@@ -21,7 +21,8 @@ export const title = (r) => (r.device ? `Data · ${r.device}` : 'Data');
 const DISPLAY_RATE_HZ = 100; // what plots need; the daemon decimates to it
 const BUFFER_S = 60; // the longest time window
 const WINDOWS_S = [5, 10, 30, 60];
-const PLOT_MIN_INTERVAL_MS = 33; // at most ~30 redraws a second
+const PLOT_INTERVAL_MS = 50; // each plot redrawn at most 20 times a second
+const PLOTS_PER_FRAME = 2;
 const CHECK_INTERVAL_MS = 200; // verification figures and circles
 const STALL_S = 3; // streaming without samples for this long is reported
 const SENSOR_ORDER = ['lnAccel', 'wrAccel', 'gyro', 'mag'];
@@ -65,6 +66,8 @@ class SensorPlot {
     this.capacity = 0;
     this.u = null;
     this.windowS = 10;
+    this.drawnAt = -Infinity;
+    this.drawnVersion = -1;
     this.values = AXES.map((a) => h('span', { class: 'legend-value' }, '–'));
     this.plotEl = h('div', { class: 'plot-canvas', role: 'img' });
     this.el = h('figure', { class: 'data-plot panel', 'data-sensor': sensor, 'data-points': '0' },
@@ -106,7 +109,7 @@ class SensorPlot {
         { ...axis, label: 'seconds before now', labelSize: 18, values: (u, splits) => splits.map((v) => (v === 0 ? 'now' : String(-v))) },
         { ...axis, label: unitLook(this.unit), labelSize: 18, size: 58 },
       ],
-      series: [{}, ...AXES.map((a, i) => ({ label: a, stroke: COLOURS[i], width: 1.25, points: { show: false } }))],
+      series: [{}, ...AXES.map((a, i) => ({ label: a, stroke: COLOURS[i], width: 1, points: { show: false } }))],
     }, [[], [], [], []], this.plotEl);
   }
 
@@ -484,9 +487,10 @@ function buildView(root, app, id) {
   let plots = new Map(); // sensor -> SensorPlot
   let plotSensorsKey = '';
   let raf = 0;
-  let plotsDirty = false;
+  let timer = 0;
+  let timerDue = 0;
+  let plotVersion = 0; // bumped by new samples, a new window or size: plots drawn before are stale
   let checksDirty = false;
-  let lastPlotAt = 0;
   let lastCheckAt = 0;
   let lastLegendAt = 0;
   let lastBatchAt = 0;
@@ -526,7 +530,7 @@ function buildView(root, app, id) {
   }
   windowSel.addEventListener('change', () => {
     windowS = Number(windowSel.value);
-    plotsDirty = true;
+    plotVersion++;
     checksDirty = true;
     schedule();
   });
@@ -544,6 +548,19 @@ function buildView(root, app, id) {
     notice, outcome.el, toolbar, linkNote, plotsSection,
     h('div', { class: 'data-checks' }, verify.el, circlesSection));
 
+  // Plots and circles scrolled out of sight are not drawn (they are when they come back).
+  const hidden = new WeakSet();
+  const visibility = new IntersectionObserver((changes) => {
+    for (const c of changes) {
+      if (c.isIntersecting) hidden.delete(c.target);
+      else hidden.add(c.target);
+    }
+    plotVersion++;
+    checksDirty = true;
+    schedule();
+  });
+  visibility.observe(circlesSection);
+
   const resize = new ResizeObserver(() => {
     for (const p of plots.values()) p.resize(p.plotEl.clientWidth);
     checksDirty = true;
@@ -551,38 +568,57 @@ function buildView(root, app, id) {
   });
   resize.observe(plotsEl);
 
+  // Draws on animation frames: each plot at most every PLOT_INTERVAL_MS and at most
+  // PLOTS_PER_FRAME plots in one frame (the ones drawn longest ago), the checks and circles
+  // every CHECK_INTERVAL_MS in a frame without plots, so no frame's work grows with the
+  // number of plots. Between them a timer waits rather than asking for frames that draw
+  // nothing (each frame asked for costs the browser a rendering pass).
+  const plotDirty = (p) => p.drawnVersion !== plotVersion && !hidden.has(p.el);
+  function nextDue() {
+    let due = Infinity;
+    for (const p of plots.values()) if (plotDirty(p)) due = Math.min(due, p.drawnAt + PLOT_INTERVAL_MS);
+    if (checksDirty) due = Math.min(due, lastCheckAt + CHECK_INTERVAL_MS);
+    return due;
+  }
+
   function schedule() {
-    if (!raf && !disposed) raf = requestAnimationFrame(frame);
+    if (raf || disposed || frozen) return;
+    const now = performance.now();
+    const due = nextDue();
+    if (due === Infinity || (timer && timerDue <= due)) return;
+    clearTimeout(timer);
+    timer = 0;
+    if (due <= now + 4) raf = requestAnimationFrame(frame);
+    else {
+      timerDue = due;
+      timer = setTimeout(() => {
+        timer = 0;
+        if (!disposed) raf = requestAnimationFrame(frame);
+      }, due - now);
+    }
   }
 
   function frame(now) {
     raf = 0;
     if (disposed || frozen) return;
-    let again = false;
-    if (plotsDirty) {
-      if (now - lastPlotAt >= PLOT_MIN_INTERVAL_MS) {
-        plotsDirty = false;
-        lastPlotAt = now;
-        drawPlots(now);
-      } else again = true;
+    const due = [...plots.values()].filter((p) => plotDirty(p) && now - p.drawnAt >= PLOT_INTERVAL_MS - 4)
+      .sort((a, b) => a.drawnAt - b.drawnAt).slice(0, PLOTS_PER_FRAME);
+    if (due.length) drawPlots(due, now);
+    else if (checksDirty && now - lastCheckAt >= CHECK_INTERVAL_MS - 4) {
+      checksDirty = false;
+      lastCheckAt = now;
+      runChecks(now);
     }
-    if (checksDirty) {
-      if (now - lastCheckAt >= CHECK_INTERVAL_MS) {
-        checksDirty = false;
-        lastCheckAt = now;
-        runChecks(now);
-      } else again = true;
-    }
-    if (again) schedule();
+    schedule();
   }
 
-  function drawPlots(now) {
+  function drawPlots(list, now) {
     const s = plotHandle?.stream;
     if (!s || !s.time) return;
-    let points = 0;
-    for (const p of plots.values()) {
+    for (const p of list) {
+      p.drawnAt = now;
+      p.drawnVersion = plotVersion;
       const drawn = p.draw(s, windowS);
-      points = Math.max(points, drawn);
       if (p.el.dataset.points !== String(drawn)) p.el.dataset.points = String(drawn);
     }
     if (now - lastLegendAt >= 250) {
@@ -608,7 +644,7 @@ function buildView(root, app, id) {
     let n = 0;
     for (const name of s.channels) n = s.channel(name).copyTo(calScratch.arrays[name]);
     verify.update({ n, rate: s.rateHz, arrays: calScratch.arrays }, now);
-    if (calScratch.arrays.magX) {
+    if (calScratch.arrays.magX && !hidden.has(circlesSection)) {
       const m = [calScratch.arrays.magX, calScratch.arrays.magY, calScratch.arrays.magZ];
       const drawn = circles.draw(m, n, Math.round(windowS * s.rateHz));
       circlesSection.dataset.points = String(drawn);
@@ -622,7 +658,10 @@ function buildView(root, app, id) {
     for (const p of plots.values()) p.allocate(stream.time.capacity);
     if (key === plotSensorsKey) return;
     plotSensorsKey = key;
-    for (const p of plots.values()) p.destroy();
+    for (const p of plots.values()) {
+      visibility.unobserve(p.el);
+      p.destroy();
+    }
     plots = new Map();
     const els = [];
     for (const sensor of sensors) {
@@ -637,6 +676,7 @@ function buildView(root, app, id) {
     for (const p of plots.values()) {
       p.describe();
       p.create(p.plotEl.clientWidth || 500);
+      visibility.observe(p.el);
     }
   }
 
@@ -647,7 +687,7 @@ function buildView(root, app, id) {
       return;
     }
     layoutPlots(stream);
-    plotsDirty = true;
+    plotVersion++;
     schedule();
   }
 
@@ -670,7 +710,7 @@ function buildView(root, app, id) {
 
   function onPlotBatch() {
     lastBatchAt = performance.now();
-    plotsDirty = true;
+    plotVersion++;
     schedule();
   }
   function onCalBatch() {
@@ -851,6 +891,8 @@ function buildView(root, app, id) {
       disposed = true;
       clearInterval(watchdog);
       if (raf) cancelAnimationFrame(raf);
+      clearTimeout(timer);
+      visibility.disconnect();
       resize.disconnect();
       closeStreams();
       for (const p of plots.values()) p.destroy();
