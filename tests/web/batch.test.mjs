@@ -37,9 +37,11 @@ async function sixFaceBatch(page, indices, ids) {
   await page.selectOption('#batch-sensor', 'lnAccel');
   await page.getByRole('button', { name: 'Start on every device' }).click();
   for (const id of ids) await page.locator(`.batch-table tr[data-device="${id}"]`).waitFor({ timeout: 30000 });
-  for (const face of FACES) {
+  for (const [i, face] of FACES.entries()) {
     await placeAll(indices, face);
-    await page.getByRole('button', { name: `Capture ${face} on all` }).click();
+    // Half the faces by name, half as "the face that is up".
+    const name = i % 2 ? 'Capture the face that is up, on all' : `Capture ${face} on all`;
+    await page.getByRole('button', { name }).click();
     for (const id of ids) {
       await page.locator(`.batch-table tr[data-device="${id}"] td[data-step="${face}"].done`).waitFor({ timeout: 45000 });
     }

@@ -23,6 +23,7 @@ const INSTRUCTION = {
   'y-': 'Turn the stand so that every +y axis points down, then let go.',
   'z+': 'Put the stand down with every +z axis pointing up (the usual way up), then let go.',
   'z-': 'Turn the stand upside down (every +z axis pointing down), then let go.',
+  face: 'Put the stand down on any face not captured yet and let go: each device captures the face that is up.',
   stationary: 'Leave the stand on a steady surface and do not touch it for 5 s.',
   'rotate-x': 'Turn the stand one full turn clockwise about x (looking along +x), then hold still.',
   'rotate-y': 'Turn the stand one full turn clockwise about y (looking along +y), then hold still.',
@@ -92,11 +93,18 @@ export function mount(root, { app }) {
       b.addEventListener('click', () => (batch.step === step ? endStep(b, step) : beginStep(b, step)));
       return b;
     });
+    // Accelerometers: whichever face is up, the same on every device of the stand.
+    if (batch.sensor === 'lnAccel' || batch.sensor === 'wrAccel') {
+      const b = h('button', { type: 'button', 'data-step': 'face', disabled: Boolean(batch.step) && batch.step !== 'face' }, 'Capture the face that is up, on all');
+      b.addEventListener('click', () => beginStep(b, 'face'));
+      stepButtons.unshift(b);
+    }
     const solveBtn = h('button', { type: 'button', class: 'primary', 'data-action': 'batch-solve', disabled: Boolean(batch.step) }, 'Solve every device');
     solveBtn.addEventListener('click', () => solveAll(solveBtn));
     replace(stepArea,
       h('h2', { id: 'batch-steps-title' }, `${SENSOR_LABEL[batch.sensor]} on ${batch.devices.length} device${batch.devices.length === 1 ? '' : 's'}`),
       h('p', { class: 'instruction', id: 'batch-instruction' }, batch.step ? INSTRUCTION[batch.step] : 'Choose the next step. Do them in any order; a step done again replaces the earlier capture.'),
+      h('p', { class: 'note' }, batch.devices.length > 1 ? 'A device that fails a step keeps what it captured; do the step again for it alone from its own tab, or again for all.' : ''),
       h('div', { class: 'actions' }, stepButtons, solveBtn),
       h('table', { class: 'batch-table' },
         h('thead', {}, h('tr', {}, h('th', {}, 'Device'), seq.map((s) => h('th', {}, s)), h('th', {}, 'Status'))),
