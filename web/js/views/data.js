@@ -144,9 +144,47 @@ class SensorPlot {
       start = i - 1;
     }
     for (let c = 0; c < 3; c++) rings[c].copyTo(this.y[c]);
-    this.u.setData([x.subarray(start, n), this.y[0].subarray(start, n), this.y[1].subarray(start, n), this.y[2].subarray(start, n)]);
     this.last = [this.y[0][n - 1], this.y[1][n - 1], this.y[2][n - 1]];
+    const columns = Math.max(100, Math.round(this.u.bbox.width / (window.devicePixelRatio || 1)));
+    if (n - start > 2 * columns) {
+      // More samples than the plot has pixel columns (long windows): each column keeps its
+      // lowest and highest value, in their order, so peaks stay visible at a fraction of the
+      // drawing cost.
+      const m = this.decimate(start, n, columns);
+      this.u.setData([this.dx.subarray(0, m), this.dy[0].subarray(0, m), this.dy[1].subarray(0, m), this.dy[2].subarray(0, m)]);
+    } else {
+      this.u.setData([x.subarray(start, n), this.y[0].subarray(start, n), this.y[1].subarray(start, n), this.y[2].subarray(start, n)]);
+    }
     return n - start;
+  }
+
+  decimate(start, n, columns) {
+    if (!this.dx || this.dx.length < 2 * columns) {
+      this.dx = new Float64Array(2 * columns + 2);
+      this.dy = AXES.map(() => new Float64Array(2 * columns + 2));
+    }
+    const per = (n - start) / columns;
+    let m = 0;
+    for (let b = 0; b < columns; b++) {
+      const i0 = start + Math.floor(b * per);
+      const i1 = Math.min(n, start + Math.floor((b + 1) * per));
+      if (i1 <= i0) continue;
+      this.dx[m] = this.x[i0];
+      this.dx[m + 1] = this.x[i1 - 1];
+      for (let c = 0; c < 3; c++) {
+        const y = this.y[c];
+        let lo = i0;
+        let hi = i0;
+        for (let i = i0 + 1; i < i1; i++) {
+          if (y[i] < y[lo]) lo = i;
+          if (y[i] > y[hi]) hi = i;
+        }
+        this.dy[c][m] = y[Math.min(lo, hi)];
+        this.dy[c][m + 1] = y[Math.max(lo, hi)];
+      }
+      m += 2;
+    }
+    return m;
   }
 
   legend() {
