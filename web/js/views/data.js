@@ -471,9 +471,11 @@ class Verification {
   }
 }
 
-function pickDevice(root) {
+function pickDevice(root, missing = null) {
   const list = [...state.devices.values()];
-  replace(root, h('h1', {}, 'Live data'), h('p', {}, 'Choose a device to see its live samples.'),
+  replace(root, h('h1', {}, 'Live data'),
+    missing ? h('p', { class: 'warn-note', role: 'status' }, `The daemon has no device ${missing} (it may have been removed).`) : null,
+    h('p', {}, 'Choose a device to see its live samples.'),
     list.length ? h('ul', { class: 'device-list' }, list.map((d) => h('li', {}, h('a', { href: href({ view: 'data', device: d.id }) }, d.name || d.id), ' ', stateBadge(d))))
       : h('p', {}, 'No devices yet. ', h('a', { href: '#/lab' }, 'Add one on the Lab view.')));
 }
@@ -504,7 +506,14 @@ export function mount(root, { app, route }) {
     update(s, keys) {
       if (!view) {
         if (keys.has('devices') && r.device && s.devices.has(r.device)) build();
-        else if (keys.has('devices')) pickDevice(root);
+        else if (keys.has('devices')) pickDevice(root, r.device && s.devices.size ? r.device : null);
+        return;
+      }
+      if (keys.has('devices') && !s.devices.has(r.device)) {
+        // Removed meanwhile (by this browser or another client).
+        view.dispose();
+        view = null;
+        pickDevice(root, r.device);
         return;
       }
       view.update(s, keys);
