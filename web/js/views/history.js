@@ -172,7 +172,7 @@ export function mount(root, { app, route }) {
   const table = h('table', { class: 'history-table', id: 'history-table', hidden: true },
     h('caption', { class: 'visually-hidden' }, 'Past calibration runs, newest first'),
     h('thead', {}, h('tr', {},
-      ['When', 'Device', 'Sensor', 'Range', 'Method', 'Quality', 'Warnings'].map((t) => h('th', { scope: 'col' }, t)),
+      ['When', 'Device', 'Sensor, range', 'Method', 'Quality', 'Warnings'].map((t) => h('th', { scope: 'col' }, t)),
       h('th', { scope: 'col' }, h('span', { class: 'visually-hidden' }, 'Details')))),
     body);
   const empty = h('div', { id: 'history-empty', hidden: true });
@@ -192,7 +192,9 @@ export function mount(root, { app, route }) {
     h('form', { class: 'toolbar history-filters', 'aria-label': 'Filter the history', onsubmit: (ev) => ev.preventDefault() },
       h('div', { class: 'field' }, h('label', { for: 'history-device' }, 'Device'), deviceSel),
       h('div', { class: 'field' }, h('label', { for: 'history-sensor' }, 'Sensor'), sensorSel)),
-    persistNote, summary, outcome.el, empty, table, h('div', { class: 'actions' }, moreBtn), detail);
+    persistNote, summary, outcome.el, empty,
+    h('div', { class: 'hist-table-wrap', tabindex: '0', role: 'region', 'aria-label': 'Past calibration runs (scrolls sideways on a narrow screen)' }, table),
+    h('div', { class: 'actions' }, moreBtn), detail);
 
   function fillDevices() {
     const ids = new Map();
@@ -225,8 +227,7 @@ export function mount(root, { app, route }) {
     return h('tr', { 'data-id': String(e.id), 'data-sensor': e.sensor, 'aria-current': selected === e.id ? 'true' : null },
       h('th', { scope: 'row' }, when(e.created_at), h('div', { class: 'note' }, ago(e.created_at))),
       h('td', {}, e.device.name || e.device.id, e.device.name && e.device.name !== e.device.id ? h('div', { class: 'note' }, e.device.id) : null),
-      h('td', { class: 'nowrap' }, SENSOR_SHORT[e.sensor] || e.sensor),
-      h('td', { class: 'nowrap' }, e.range?.label || '–'),
+      h('td', { class: 'nowrap' }, SENSOR_SHORT[e.sensor] || e.sensor, h('div', { class: 'note' }, e.range?.label || 'range not recorded')),
       h('td', { class: 'nowrap' }, METHOD_WORDS[e.method] || e.method),
       h('td', {}, e.quality?.error
         ? h('span', { class: 'hist-fail', 'data-quality': 'error' }, '✗ failed: ', e.quality.error)
