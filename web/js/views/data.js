@@ -650,8 +650,11 @@ function buildView(root, app, id) {
     if (disposed || frozen) return;
     const due = [...plots.values()].filter((p) => plotDirty(p) && now - p.drawnAt >= PLOT_INTERVAL_MS - 4)
       .sort((a, b) => a.drawnAt - b.drawnAt).slice(0, PLOTS_PER_FRAME);
-    if (due.length) drawPlots(due, now);
-    else if (checksDirty && now - lastCheckAt >= CHECK_INTERVAL_MS - 4) {
+    const checksDue = checksDirty && now - lastCheckAt >= CHECK_INTERVAL_MS - 4;
+    // Plots come first, but checks waiting twice their interval (frames late on a busy
+    // machine, every one finding a plot due) take the frame.
+    if (due.length && !(checksDue && now - lastCheckAt >= 2 * CHECK_INTERVAL_MS)) drawPlots(due, now);
+    else if (checksDue) {
       checksDirty = false;
       lastCheckAt = now;
       runChecks(now);
