@@ -530,7 +530,7 @@ function buildView(root, app, id) {
   let windowS = 10;
   let plotHandle = null; // streams.open handle of the plotted stream
   let calHandle = null; // and of the calibrated stream (the same Stream when kind is calibrated)
-  let openedRate = undefined;
+  let openedRate; // the display rate the streams were opened with (null: the device rate)
   let plots = new Map(); // sensor -> SensorPlot
   let plotSensorsKey = '';
   let raf = 0;
@@ -546,7 +546,7 @@ function buildView(root, app, id) {
   let dropStartedAt = null;
   let resuming = false; // between a dropped link and streaming again
   let disposed = false;
-  let calScratch = null; // {capacity, time, arrays}
+  let calScratch = null; // {capacity, names, arrays}: copies of the calibrated channels
 
   const heading = h('h1', {}, 'Live data');
   const badge = h('span', {});
