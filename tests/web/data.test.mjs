@@ -1,7 +1,7 @@
 // The Data analysis view against the real daemon: connect and stream through the page, the raw
 // and calibrated plots fill, the verification panel judges |g|, the gyroscope bias and the
 // field length, the magnetometer circles are drawn, a dropped link freezes the plots with a
-// note and they resume, and axe finds nothing serious.
+// note and they resume, a daemon restart is recovered from, and axe finds nothing serious.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { Daemon, launchBrowser, openPage, screenshot, axeViolations, until, sleep } from './harness.mjs';
@@ -71,7 +71,7 @@ test('connect and stream from the page; the raw and the calibrated plots receive
   assert.match(await page.locator('#data-received').textContent(), /raw samples received · 51\.2 samples\/s/);
   const plot = page.locator('.data-plot[data-sensor="gyro"]');
   await until(async () => Number(await plot.getAttribute('data-points')) > 20, { what: 'gyro points drawn' });
-  assert.ok(await colouredPixels(page, '.data-plot[data-sensor="gyro"] canvas') > 200, 'the gyro plot has lines drawn');
+  await until(async () => (await colouredPixels(page, '.data-plot[data-sensor="gyro"] canvas')) > 200, { what: 'the gyro plot\'s lines drawn' });
   assert.match(await plot.locator('.plot-legend').textContent(), /X [+−]\d+ counts.*Y [+−]\d+ counts.*Z [+−]\d+ counts/);
 
   // Calibrated: the same plots in physical units.
@@ -82,7 +82,7 @@ test('connect and stream from the page; the raw and the calibrated plots receive
   await until(async () => /calibrated samples received/.test(await page.locator('#data-received').textContent()), { what: 'the calibrated readout' });
   await samplesRise(page, 30, 'calibrated samples');
   await until(async () => Number(await page.locator('.data-plot[data-sensor="lnAccel"]').getAttribute('data-points')) > 20, { what: 'lnAccel points drawn' });
-  assert.ok(await colouredPixels(page, '.data-plot[data-sensor="lnAccel"] canvas') > 200, 'the calibrated plot has lines drawn');
+  await until(async () => (await colouredPixels(page, '.data-plot[data-sensor="lnAccel"] canvas')) > 200, { what: 'the calibrated plot\'s lines drawn' });
   // The device lies on its back (z up): calibrated lnAccel Z near +9.8 m/s².
   const legend = await page.locator('.data-plot[data-sensor="lnAccel"] .plot-legend').textContent();
   const z = Number(legend.match(/Z ([+−][\d.]+) m\/s²/)[1].replace('−', '-'));
@@ -203,6 +203,22 @@ test('axe finds no serious or critical violation on the Data view', async () => 
   await page.locator('tr[data-check="gyro-bias"]').waitFor();
   const violations = await axeViolations(page);
   assert.deepEqual(violations, []);
+  assert.deepEqual(page.errors, []);
+  await page.context().close();
+});
+
+test('after a daemon restart the view subscribes again and the plots resume', async () => {
+  const page = await openPage(browser, `${daemon.url}#/data/sim-1`);
+  await page.locator('.device-head [data-state="streaming"]').waitFor({ timeout: 20000 });
+  await samplesRise(page, 20, 'samples before the restart');
+  await daemon.restart();
+  // The emulated devices start again disconnected: the page offers to start streaming.
+  const notice = page.locator('#stream-notice');
+  await notice.getByText('is disconnected').waitFor({ timeout: 30000 });
+  await notice.getByRole('button', { name: 'Start streaming' }).click();
+  await page.locator('.device-head [data-state="streaming"]').waitFor({ timeout: 20000 });
+  await samplesRise(page, 20, 'samples after the restart');
+  assert.equal(await page.locator('#data-plots').getAttribute('data-frozen'), 'false');
   assert.deepEqual(page.errors, []);
   await page.context().close();
 });
