@@ -13,7 +13,7 @@
 //   side: a thread the operating system keeps waiting for a CPU, or wakes late, counts as
 //   busy. On a machine where other work keeps the CPUs saturated that error is most of the
 //   figure (an idle page there reads 70 % busy), so the probe is asserted (under 35 %) when
-//   the machine is not saturated (Linux CPU pressure "some" under 50 % over the last 10 s,
+//   the machine is not saturated (Linux CPU pressure "some" under 20 % over the last 10 s,
 //   waited for up to a minute); when it stays saturated the main thread's CPU time
 //   (below) is asserted instead, and the test says which;
 // - the renderer's own account of the main thread, from the DevTools protocol
@@ -45,7 +45,7 @@ function cpuPressure() {
     return { kind: 'load_per_core_pct', value: (100 * os.loadavg()[0]) / os.cpus().length };
   }
 }
-const QUIET_PRESSURE = 50;
+const QUIET_PRESSURE = 20;
 async function quietEnough({ limit = QUIET_PRESSURE, waitS = 60 } = {}) {
   const end = Date.now() + waitS * 1000;
   let p = cpuPressure();
