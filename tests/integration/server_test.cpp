@@ -242,7 +242,7 @@ TEST_F(Server, StaticFilesFromTheAllowListOnly) {
   HttpReply r = http_request(port(), http::verb::get, "/");
   ASSERT_EQ(r.status, 200u);
   EXPECT_EQ(r.header("content-type"), "text/html; charset=utf-8");
-  EXPECT_NE(r.body.find("placeholder.js"), std::string::npos);
+  EXPECT_NE(r.body.find("js/main.js"), std::string::npos);
   EXPECT_NE(r.header("content-security-policy").find("default-src 'self'"), std::string::npos);
   const std::string etag = r.header("etag");
   ASSERT_FALSE(etag.empty());
@@ -253,7 +253,7 @@ TEST_F(Server, StaticFilesFromTheAllowListOnly) {
   EXPECT_EQ(head.header("content-length"), std::to_string(r.body.size()));
   EXPECT_TRUE(head.body.empty());
 
-  r = http_request(port(), http::verb::get, "/placeholder.js?v=1");
+  r = http_request(port(), http::verb::get, "/js/rpc.js?v=1");
   EXPECT_EQ(r.status, 200u);
   EXPECT_EQ(r.header("content-type"), "text/javascript; charset=utf-8");
   EXPECT_NE(r.body.find("server.info"), std::string::npos);
