@@ -4,20 +4,20 @@ import { state, subscribe, set } from './store.js';
 import { parseRoute } from './router.js';
 import * as app from './app.js';
 import { text } from './dom.js';
+import * as lab from './views/lab.js';
+import * as device from './views/device.js';
+import * as data from './views/data.js';
+import * as history from './views/history.js';
+import * as batch from './views/batch.js';
 
-const views = {
-  lab: () => import('./views/lab.js'),
-  device: () => import('./views/device.js'),
-  data: () => import('./views/data.js'),
-  history: () => import('./views/history.js'),
-  batch: () => import('./views/batch.js'),
-};
+// Every view is loaded with the page: a module fetched later would fail for good if the daemon
+// were away at that moment (a failed module fetch is not retried), and they are small.
+const views = { lab, device, data, history, batch };
 
 const root = document.getElementById('view');
 let current = null; // {name, device, sensor, instance}
-let mounting = 0;
 
-async function route() {
+function route() {
   const r = parseRoute(location.hash);
   // A view without a device falls back to the last one looked at.
   if ((r.view === 'device' || r.view === 'data') && !r.device && state.route.device) r.device = state.route.device;
@@ -30,9 +30,7 @@ async function route() {
     current.instance.route(r);
     return;
   }
-  const token = ++mounting;
-  const mod = await views[r.view]();
-  if (token !== mounting) return;
+  const mod = views[r.view];
   if (current) current.instance.unmount?.();
   root.replaceChildren();
   const instance = mod.mount(root, { app, route: r });

@@ -14,13 +14,12 @@ import { h, replace, text } from '../dom.js';
 import { state, runKey, touch } from '../store.js';
 import { SENSOR_LABEL, SENSITIVITY_UNIT, num, ago, when } from '../format.js';
 import { Outcome, runAction, errorBox } from '../components.js';
+import * as accel from './accel.js';
+import * as gyro from './gyro.js';
+import * as mag from './mag.js';
 
-const PROCEDURES = {
-  lnAccel: () => import('./accel.js'),
-  wrAccel: () => import('./accel.js'),
-  gyro: () => import('./gyro.js'),
-  mag: () => import('./mag.js'),
-};
+// Loaded with the page, not on demand (main.js says why).
+const PROCEDURES = { lnAccel: accel, wrAccel: accel, gyro, mag };
 
 const METHODS = [
   { id: 'shimmer', label: 'Shimmer method', name: 'Shimmer method', about: 'the manual’s formulas (Appendix III and IV)' },
@@ -656,11 +655,8 @@ export function mount(root, { app, device, sensor }) {
       h('p', { class: 'note' }, 'Saving to and loading from a file come with the parameter files (.ini).'),
       paramsOutcome.el, form));
 
-  PROCEDURES[sensor]().then((mod) => {
-    if (disposed) return;
-    procedure = mod.mount(procedureEl, ctx);
-    procedure.update?.(state, new Set(['runs', 'devices']));
-  });
+  procedure = PROCEDURES[sensor].mount(procedureEl, ctx);
+  procedure.update?.(state, new Set(['runs', 'devices']));
   const offEvents = app.onRunEvent(device, sensor, (e) => {
     procedure?.onRunEvent?.(e);
     if (e.type === 'solutionReady' || e.type === 'appParameters') refreshParamsSoon();
