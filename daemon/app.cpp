@@ -227,8 +227,12 @@ struct Daemon::Impl {
     calibration_options.file_writer = blocking_runner();
     calibration = std::make_unique<calibrations::CalibrationManager>(
         io->get_executor(), *device_manager, std::move(calibration_options),
-        [this](std::string_view device, nlohmann::json event) { hub.publish_event(device, std::move(event)); },
+        [this](std::string_view device, nlohmann::json event) {
+          if (event.value("type", "") == "appParameters") publisher->app_parameters_changed(std::string(device));
+          hub.publish_event(device, std::move(event));
+        },
         &history);
+    publisher->use_app_parameters([this](const std::string& device) { return calibration->app_parameters(device); });
     app_parameter_source = api::make_app_parameter_source(*device_manager, *calibration);
     app_parameters = app_parameter_source.get();
     api::register_device_methods(table, *device_manager, &app_parameters);

@@ -17,13 +17,17 @@ namespace shimmercal::daemon {
 
 using nlohmann::json;
 
-std::vector<api::StreamChannel> stream_channels(const std::vector<api::SensorStream>& sensors, bool calibrated) {
+std::vector<api::StreamChannel> stream_channels(const std::vector<api::SensorStream>& sensors, bool calibrated,
+                                                const std::vector<std::string>& calibrated_units) {
   std::vector<api::StreamChannel> out;
-  for (const auto& s : sensors) {
+  for (std::size_t i = 0; i < sensors.size(); ++i) {
+    const auto& s = sensors[i];
     std::string unit = "counts";
     if (calibrated) {
       const auto* table = sensors::find_sensor_chip(s.sensor, s.chip);
-      unit = table ? std::string(sensors::unit_symbol(table->unit)) : "counts";
+      unit = i < calibrated_units.size() && !calibrated_units[i].empty() ? calibrated_units[i]
+             : table                                                     ? std::string(sensors::unit_symbol(table->unit))
+                                                                         : "counts";
     }
     for (const char* axis : {"X", "Y", "Z"}) out.push_back({std::string(sensors::sensor_api_name(s.sensor)) + axis, unit});
   }
@@ -91,6 +95,9 @@ struct Decimations {
   std::mutex mutex;
   std::vector<int> factors{1};
   std::atomic<uint64_t> version{1};
+  // Bumped when the application's parameters of the device change: the calibrated streams
+  // take them up with the next samples.
+  std::atomic<uint64_t> app_parameters_version{0};
 
   void add(int factor) {
     std::lock_guard lock(mutex);
@@ -106,12 +113,19 @@ struct Decimations {
 class DeviceSink final : public api::SampleSink {
  public:
   DeviceSink(std::string device, server::NotificationHub& hub, server::StreamRegistry& streams,
-             std::chrono::milliseconds batch, std::shared_ptr<Decimations> decimations)
-      : device_(std::move(device)), hub_(hub), streams_(streams), batch_(batch), decimations_(std::move(decimations)) {}
+             std::chrono::milliseconds batch, std::shared_ptr<Decimations> decimations,
+             DevicePublisher::AppParametersLookup app_parameters)
+      : device_(std::move(device)), hub_(hub), streams_(streams), batch_(batch), decimations_(std::move(decimations)),
+        app_parameters_(std::move(app_parameters)) {}
 
   void on_samples(const api::SampleBatch& b) override {
     if (decimations_->version != decimations_version_) sync_decimations();
-    if (b.layout->generation != generation_) adopt(*b.layout);
+    if (b.layout->generation != generation_) {
+      adopt(*b.layout);
+    } else if (decimations_->app_parameters_version != app_parameters_version_) {
+      for (auto& p : pending_) flush(p);
+      derive();
+    }
     const std::size_t n_sensors = b.layout->sensors.size();
     for (Pending& p : pending_) {
       const bool wanted = hub_.has_subscribers(p.topic);
@@ -201,9 +215,25 @@ class DeviceSink final : public api::SampleSink {
     for (auto& p : pending_) flush(p);
     generation_ = layout.generation;
     rate_hz_ = layout.rate_hz;
+    sensors_ = layout.sensors;
+    derive();
+  }
+
+  // Calibrators, channels and batch sizes from the layout and the application's parameters:
+  // a calibrated stream applies the application's parameters of a (sensor, range) when it
+  // holds some (a solved run, manual entry), so a calibration can be checked live before it
+  // is written; else the device's.
+  void derive() {
+    app_parameters_version_ = decimations_->app_parameters_version;
+    const std::vector<api::AppParameters> app = app_parameters_ ? app_parameters_(device_) : std::vector<api::AppParameters>{};
     calibrators_.clear();
-    for (const auto& s : layout.sensors) {
-      auto c = calibration::Calibrator::create(s.parameters);
+    std::vector<std::string> units;
+    for (const auto& s : sensors_) {
+      const api::AppParameters* in_app = nullptr;
+      for (const auto& a : app)
+        if (a.sensor == s.sensor && a.range_code == s.range_code) in_app = &a;
+      auto c = calibration::Calibrator::create(in_app ? in_app->parameters : s.parameters);
+      units.push_back(in_app && c ? in_app->output_unit : std::string());
       if (!c) {
         // Parameters that cannot calibrate: the chip's datasheet values instead (never NaN).
         const auto d = sensors::default_parameters(s.sensor, s.chip, s.range_code);
@@ -212,13 +242,13 @@ class DeviceSink final : public api::SampleSink {
       calibrators_.push_back(*c);
     }
     for (const bool calibrated : {false, true}) {
-      const auto channels = stream_channels(layout.sensors, calibrated);
+      const auto channels = stream_channels(sensors_, calibrated, units);
       for (auto& p : pending_) {
         if (p.calibrated != calibrated) continue;
         p.text.emplace(device_, calibrated ? "calibrated" : "raw", channels);
         p.phase = 0;
         p.batch_samples = std::max<std::size_t>(
-            1, static_cast<std::size_t>(std::lround(layout.rate_hz / p.factor * double(batch_.count()) / 1000.0)));
+            1, static_cast<std::size_t>(std::lround(rate_hz_ / p.factor * double(batch_.count()) / 1000.0)));
       }
       streams_.add(device_, calibrated ? "calibrated" : "raw", server::StreamRegistry::Source{rate_hz_, channels});
     }
@@ -238,8 +268,11 @@ class DeviceSink final : public api::SampleSink {
   std::chrono::milliseconds batch_;
   std::shared_ptr<Decimations> decimations_;
   uint64_t decimations_version_ = 0;
+  DevicePublisher::AppParametersLookup app_parameters_;
+  uint64_t app_parameters_version_ = 0;
   uint64_t generation_ = 0;
   double rate_hz_ = 0;
+  std::vector<api::SensorStream> sensors_;  // of the layout adopted
   std::vector<calibration::Calibrator> calibrators_;
   std::vector<Pending> pending_;
 };
@@ -265,7 +298,7 @@ struct DevicePublisher::State : api::DeviceEventListener, std::enable_shared_fro
     std::lock_guard lock(mutex);
     if (stopped || sinks.count(device)) return;
     auto d = std::make_shared<Decimations>();
-    auto id = devices.add_sample_sink(device, std::make_shared<DeviceSink>(device, hub, streams, batch, d));
+    auto id = devices.add_sample_sink(device, std::make_shared<DeviceSink>(device, hub, streams, batch, d, app_parameters));
     if (!id) return;
     sinks[device] = *id;
     decimations[device] = std::move(d);
@@ -284,6 +317,7 @@ struct DevicePublisher::State : api::DeviceEventListener, std::enable_shared_fro
   std::mutex mutex;
   std::map<std::string, uint64_t> sinks;
   std::map<std::string, std::shared_ptr<Decimations>> decimations;
+  DevicePublisher::AppParametersLookup app_parameters;  // set before start()
   std::optional<uint64_t> listener;
   bool stopped = false;
 };
@@ -293,6 +327,12 @@ DevicePublisher::DevicePublisher(api::DeviceService& devices, server::Notificati
     : state_(std::make_shared<State>(devices, hub, streams, batch)) {}
 
 DevicePublisher::~DevicePublisher() { stop(); }
+
+void DevicePublisher::use_app_parameters(AppParametersLookup lookup) { state_->app_parameters = std::move(lookup); }
+
+void DevicePublisher::app_parameters_changed(const std::string& device) {
+  if (const auto d = state_->decimations_of(device)) ++d->app_parameters_version;
+}
 
 void DevicePublisher::start() {
   state_->listener = state_->devices.add_listener(state_);

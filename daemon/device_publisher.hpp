@@ -11,11 +11,13 @@
 // right after device.startStreaming, and a device that exists but does not stream gets
 // notStreaming rather than deviceNotFound.
 #include <chrono>
+#include <functional>
 #include <memory>
 #include <span>
 #include <string_view>
 #include <vector>
 
+#include "api/calibration_service.hpp"
 #include "api/device_service.hpp"
 #include "api/subscription_methods.hpp"
 #include "daemon/server/notification_hub.hpp"
@@ -24,8 +26,9 @@
 namespace shimmercal::daemon {
 
 // The channels of a stream of these sensors: lnAccelX.. per sensor, units "counts" (raw) or
-// the sensor's calibrated unit.
-std::vector<api::StreamChannel> stream_channels(const std::vector<api::SensorStream>& sensors, bool calibrated);
+// the sensor's calibrated unit (`calibrated_units` per sensor, empty: the chip's).
+std::vector<api::StreamChannel> stream_channels(const std::vector<api::SensorStream>& sensors, bool calibrated,
+                                                const std::vector<std::string>& calibrated_units = {});
 
 // The result text of the stream.data notifications of one stream, written directly rather
 // than built as a json tree and serialised (at 32 devices x 512 Hz the tree was most of the
@@ -52,6 +55,13 @@ class DevicePublisher final : public api::StreamService {
   ~DevicePublisher() override;
   DevicePublisher(const DevicePublisher&) = delete;
   DevicePublisher& operator=(const DevicePublisher&) = delete;
+
+  // The application's parameters of a device (a solved run, manual entry), which the
+  // calibrated streams apply where they have some; the device's parameters otherwise. Set
+  // before start(); app_parameters_changed() makes the streams take changes up.
+  using AppParametersLookup = std::function<std::vector<api::AppParameters>(const std::string& device)>;
+  void use_app_parameters(AppParametersLookup lookup);
+  void app_parameters_changed(const std::string& device);
 
   // Listens to device events and attaches to every registered device (and later ones).
   void start();

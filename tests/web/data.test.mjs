@@ -107,8 +107,8 @@ test('connect and stream from the page; the raw and the calibrated plots receive
 
 test('with the true parameters on the device the verification passes and the circles are drawn', async () => {
   // Set-up over HTTP: connect sim-2, write the emulator's true parameters at the current
-  // ranges to the device (the calibrated stream applies the parameters in effect on the
-  // device), start streaming.
+  // ranges to the device (with no parameters of its own, the application uses the device's,
+  // and so does the calibrated stream), start streaming.
   const device = await call('device.connect', { device: 'sim-2' });
   const truth = await daemon.control.send('truth 1');
   for (const sensor of ['lnAccel', 'wrAccel', 'gyro', 'mag']) {
@@ -219,6 +219,33 @@ test('after a daemon restart the view subscribes again and the plots resume', as
   await page.locator('.device-head [data-state="streaming"]').waitFor({ timeout: 20000 });
   await samplesRise(page, 20, 'samples after the restart');
   assert.equal(await page.locator('#data-plots').getAttribute('data-frozen'), 'false');
+  assert.deepEqual(page.errors, []);
+  await page.context().close();
+});
+
+test('parameters the application holds but has not written are what the calibrated stream applies', async () => {
+  // sim-2 streams with its true gyroscope parameters on the device. A gyroscope offset
+  // entered by hand, 10 °/s off on every axis, is not written to the device: the verification
+  // must judge it (so a fresh calibration can be checked before it is stored) and say so.
+  const device = await call('device.connect', { device: 'sim-2' });
+  const truth = (await daemon.control.send('truth 1')).sensors.gyro.ranges.find((x) => x.code === device.ranges.gyro.code);
+  const gyro = { offset: truth.offset, sensitivity: truth.sensitivity, alignment: truth.alignment };
+  await call('params.writeToDevice', { device: 'sim-2', sensor: 'gyro', parameters: gyro });
+  await call('device.startStreaming', { device: 'sim-2' });
+  const offset = gyro.offset.map((o, i) => o + 10 * gyro.sensitivity[i]);
+  await call('params.set', { device: 'sim-2', sensor: 'gyro', parameters: { ...gyro, offset } });
+  const page = await openPage(browser, `${daemon.url}#/data/sim-2`);
+  await page.getByRole('radio', { name: 'Calibrated' }).check();
+  await page.locator('#verify-params').getByText("Gyro the application's values (entered by hand)").waitFor({ timeout: 15000 });
+  assert.match(await page.locator('#verify-params [data-pending]').getAttribute('data-pending'), /Gyro/);
+  const bias = page.locator('tr[data-check="gyro-bias"]');
+  await until(async () => (await bias.locator('.verify-verdict').getAttribute('data-result')) === 'attention', { timeoutMs: 20000, what: 'the gyro bias to need attention' });
+  const axes = (await measured(bias)).match(/[+−][\d.]+/g).map((x) => Math.abs(Number(x.replace('−', '-'))));
+  // 10 °/s on every sensor axis, turned into the case frame by the (nearly orthogonal) alignment.
+  for (const b of axes) assert.ok(Math.abs(b - 10) < 1, `a 10 °/s offset entered by hand reads ${axes} °/s`);
+  // Back to the device's values: the bias passes again.
+  await call('params.set', { device: 'sim-2', sensor: 'gyro', parameters: gyro });
+  await until(async () => (await bias.locator('.verify-verdict').getAttribute('data-result')) === 'pass', { timeoutMs: 20000, what: 'the gyro bias to pass again' });
   assert.deepEqual(page.errors, []);
   await page.context().close();
 });

@@ -891,33 +891,41 @@ function buildView(root, app, id) {
     }
   }, 1000);
 
-  // Which parameters the calibrated stream applies: the daemon calibrates it with those in
-  // effect on the device (stored, or the datasheet's when nothing is stored), so parameters
-  // the application holds but has not written are named: the checks do not judge them yet.
+  // Which parameters the calibrated stream applies, per sensor: the application's where it
+  // holds some (a solved run or manual entry, checked here before they are written), else
+  // the device's (stored, or the datasheet's when nothing is stored).
   function paramsNote() {
     const d = state.devices.get(id);
     if (!d?.ranges) {
       replace(verify.paramsNote);
       return;
     }
+    const app = state.appParams.get(id);
+    const ORIGIN = { best: 'solved by the best estimate', shimmer: 'solved by the Shimmer method', manual: 'entered by hand' };
     const parts = [];
+    const pending = [];
     for (const sensor of SENSOR_ORDER) {
       const range = d.ranges[sensor];
       if (!range || !d.chips?.[sensor]) continue;
-      const entry = (d.calibration || []).find((c) => c.sensor === sensor && c.range?.code === range.code);
-      const words = !entry ? 'datasheet values' : entry.source === 'stored' ? 'stored values' : entry.source === 'datasheetDefault' ? 'datasheet values (none stored)' : entry.source;
+      const inApp = (app?.sensors || []).find((x) => x.sensor === sensor && x.range?.code === range.code);
+      let words;
+      if (inApp && inApp.origin !== 'device' && inApp.origin !== 'datasheet') {
+        words = `the application's values (${ORIGIN[inApp.origin] || inApp.origin})`;
+        if (inApp.differs_from_device) pending.push(SENSOR_SHORT[sensor] || sensor);
+      } else {
+        const entry = (d.calibration || []).find((c) => c.sensor === sensor && c.range?.code === range.code);
+        words = !entry ? 'datasheet values' : entry.source === 'stored' ? 'stored values' : entry.source === 'datasheetDefault' ? 'datasheet values (none stored)' : entry.source;
+      }
       parts.push(`${SENSOR_SHORT[sensor]} ${words}${range.label ? ` at ${range.label}` : ''}`);
     }
-    const app = state.appParams.get(id);
-    const pending = (app?.sensors || []).filter((x) => x.differs_from_device).map((x) => SENSOR_SHORT[x.sensor] || x.sensor);
     const key = `${parts.join(';')}|${pending.join(',')}`;
     if (verify.paramsNote.dataset.key === key) return;
     verify.paramsNote.dataset.key = key;
     replace(verify.paramsNote,
-      `The calibrated stream applies the parameters in effect on the device: ${parts.join('; ')}.`,
-      pending.length ? h('span', { class: 'pending-params', 'data-pending': pending.join(',') }, ' ⚠ The application holds other parameters for ',
-        pending.join(', '), ' that are not on the device yet, so these checks do not judge them: ',
-        h('a', { href: href({ view: 'device', device: id }) }, 'write them on the Device view'), ' to check them here.') : null);
+      `The calibrated stream applies: ${parts.join('; ')}.`,
+      pending.length ? h('span', { class: 'pending-params', 'data-pending': pending.join(',') }, ' The application\'s parameters of ',
+        pending.join(', '), ' are not on the device yet: ', h('a', { href: href({ view: 'device', device: id }) }, 'write them on the Device view'),
+        ' once these checks pass.') : null);
   }
 
   const d0 = state.devices.get(id);
