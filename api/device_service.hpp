@@ -57,6 +57,14 @@ struct LeaseHolder {
   std::string since;  // ISO 8601 UTC
 };
 
+// A lease as a call holds it: the holder, and `taken` (non-zero) when this very call took it,
+// so that the call gives it back when it fails (DeviceService::give_back): only calls that
+// succeed keep a lease.
+struct LeaseClaim {
+  LeaseHolder holder;
+  uint64_t taken = 0;
+};
+
 // Who calls: the API passes the client; the daemon's own calls (e.g. --simulate) are
 // internal and need no lease. `alive` expires when the client's connection ends
 // (ClientSession::lease_token: over HTTP as soon as the connection's last response is
@@ -232,9 +240,11 @@ class DeviceService {
   virtual RegistryStatus registry_status() const = 0;
   virtual Result<DeviceSnapshot> get(const std::string& device) const = 0;
 
-  // Leases: taken implicitly by every call that changes the device; deviceBusy names the
-  // holder when another client has it.
-  virtual Result<LeaseHolder> acquire(const std::string& device, const Caller& caller) = 0;
+  // Leases: taken implicitly by every call that changes the device, and kept only when the call
+  // succeeds; deviceBusy names the holder when another client has it. give_back() ends the
+  // lease a failed call took (LeaseClaim::taken), if it is still that lease.
+  virtual Result<LeaseClaim> acquire(const std::string& device, const Caller& caller) = 0;
+  virtual void give_back(const std::string& device, uint64_t taken) = 0;
   virtual Result<void> release(const std::string& device, const Caller& caller) = 0;
 
   virtual void connect(const std::string& device, const Caller& caller, Done<DeviceSnapshot> done) = 0;

@@ -184,12 +184,27 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
     return it == runs.end() ? nullptr : it->second;
   }
 
-  // Lease check: the run's device is this caller's (or nobody's: then it becomes the caller's).
-  Result<void> take(const std::string& device, const api::Caller& caller) {
-    if (caller.is_internal()) return {};
+  // Lease check: the run's device is this caller's (or nobody's: then it becomes the caller's
+  // if the call succeeds). The lease this call took, 0 when it took none.
+  Result<uint64_t> take(const std::string& device, const api::Caller& caller) {
+    if (caller.is_internal()) return uint64_t{0};
     auto held = devices.acquire(device, caller);
     if (!held) return held.error();
-    return {};
+    return held->taken;
+  }
+  // A call that took the lease and failed gives it back: only calls that succeed keep one.
+  template <class T>
+  Result<T> keep_lease_on_success(const std::string& device, uint64_t taken, Result<T> result) {
+    if (!result && taken) devices.give_back(device, taken);
+    return result;
+  }
+  Reply keep_lease_on_success(const std::string& device, uint64_t taken, Reply done) {
+    if (!taken) return done;
+    return [weak = weak_from_this(), device, taken, done = std::move(done)](Result<json> r) {
+      if (!r)
+        if (auto self = weak.lock()) self->devices.give_back(device, taken);
+      done(std::move(r));
+    };
   }
 
   // ---- Under the run's lock
@@ -545,7 +560,9 @@ void CalibrationManager::shutdown() {
 
 void CalibrationManager::start(const std::string& device, SensorKind sensor, const api::Caller& caller, Reply done) {
   auto& s = *state_;
-  if (auto taken = s.take(device, caller); !taken) return done(taken.error());
+  const auto taken = s.take(device, caller);
+  if (!taken) return done(taken.error());
+  done = s.keep_lease_on_success(device, *taken, std::move(done));
   auto snap = s.devices.get(device);
   if (!snap) return done(snap.error());
   if (snap->state != api::DeviceState::Connected && snap->state != api::DeviceState::Streaming) {
@@ -641,7 +658,9 @@ void CalibrationManager::begin_step(const std::string& device, SensorKind sensor
                                     api::StepWait wait, const api::Caller& caller, Reply done) {
   auto& s = *state_;
   const std::string& step = request.step;
-  if (auto taken = s.take(device, caller); !taken) return done(taken.error());
+  const auto taken = s.take(device, caller);
+  if (!taken) return done(taken.error());
+  done = s.keep_lease_on_success(device, *taken, std::move(done));
   auto run = s.find(device, sensor);
   if (!run) return done(run_not_found(device, sensor));
   auto snap = s.devices.get(device);
@@ -698,27 +717,30 @@ void CalibrationManager::begin_step(const std::string& device, SensorKind sensor
 Result<json> CalibrationManager::end_step(const std::string& device, SensorKind sensor, const std::string& step,
                                           const api::Caller& caller) {
   auto& s = *state_;
-  if (auto taken = s.take(device, caller); !taken) return taken.error();
-  auto run = s.find(device, sensor);
-  if (!run) return run_not_found(device, sensor);
-  Actions out;
-  Result<json> result = make_error(calibration::codes::kStepOutOfOrder, fmt::format("step {} did not end", step));
-  {
-    std::lock_guard lock(run->mutex);
-    if (run->aborted) return *run->aborted;
-    if (auto ended = run->procedure->end_step(step); !ended) return ended.error();
-    auto events = run->procedure->take_events();
-    for (const auto& e : events) {
-      if (const auto* c = std::get_if<procedure::StepCompleted>(&e); c && c->summary.step == step) {
-        result = json{{"step", step}, {"completed", true}, {"summary", formats::step_summary_to_json(c->summary)}};
-        s.queue_recording(*run, out);
+  const auto taken = s.take(device, caller);
+  if (!taken) return taken.error();
+  return s.keep_lease_on_success(device, *taken, [&]() -> Result<json> {
+    auto run = s.find(device, sensor);
+    if (!run) return run_not_found(device, sensor);
+    Actions out;
+    Result<json> result = make_error(calibration::codes::kStepOutOfOrder, fmt::format("step {} did not end", step));
+    {
+      std::lock_guard lock(run->mutex);
+      if (run->aborted) return *run->aborted;
+      if (auto ended = run->procedure->end_step(step); !ended) return ended.error();
+      auto events = run->procedure->take_events();
+      for (const auto& e : events) {
+        if (const auto* c = std::get_if<procedure::StepCompleted>(&e); c && c->summary.step == step) {
+          result = json{{"step", step}, {"completed", true}, {"summary", formats::step_summary_to_json(c->summary)}};
+          s.queue_recording(*run, out);
+        }
+        if (const auto* f = std::get_if<procedure::StepFailed>(&e); f && f->step == step) result = f->error;
+        out.events.push_back(s.run_event(*run, formats::event_to_json(e)));
       }
-      if (const auto* f = std::get_if<procedure::StepFailed>(&e); f && f->step == step) result = f->error;
-      out.events.push_back(s.run_event(*run, formats::event_to_json(e)));
     }
-  }
-  s.finish(run, out);
-  return result;
+    s.finish(run, out);
+    return result;
+  }());
 }
 
 Result<json> CalibrationManager::status(const std::string& device, SensorKind sensor) const {
@@ -734,127 +756,133 @@ Result<json> CalibrationManager::status(const std::string& device, SensorKind se
 Result<json> CalibrationManager::solve(const std::string& device, SensorKind sensor, calibration::Method method,
                                        const api::Caller& caller) {
   auto& s = *state_;
-  if (auto taken = s.take(device, caller); !taken) return taken.error();
-  auto run = s.find(device, sensor);
-  if (!run) return run_not_found(device, sensor);
-  auto snap = s.devices.get(device);
-  if (!snap) return snap.error();
+  const auto taken = s.take(device, caller);
+  if (!taken) return taken.error();
+  return s.keep_lease_on_success(device, *taken, [&]() -> Result<json> {
+    auto run = s.find(device, sensor);
+    if (!run) return run_not_found(device, sensor);
+    auto snap = s.devices.get(device);
+    if (!snap) return snap.error();
 
-  // What the solvers may use besides the run: the alignment reference accelerometer's app
-  // parameters at its current range, and the other runs of the device.
-  calibration::SolveContext ctx;
-  std::vector<std::shared_ptr<Run>> others;
-  {
-    std::lock_guard lock(s.mutex);
-    const auto hw = snap->description ? snap->description->hardware : sensors::Hardware::Shimmer3;
-    if (const auto ref = calibration::alignment_reference_sensor(hw); ref && *ref != sensor) {
-      const auto ref_range = snap->ranges[std::size_t(*ref)];
-      if (const auto it = s.app.find(device); it != s.app.end() && ref_range) {
-        for (const auto& a : it->second)
-          if (a.sensor == *ref && a.range_code == *ref_range && a.origin != "device") ctx.alignment_reference = a.parameters;
+    // What the solvers may use besides the run: the alignment reference accelerometer's app
+    // parameters at its current range, and the other runs of the device.
+    calibration::SolveContext ctx;
+    std::vector<std::shared_ptr<Run>> others;
+    {
+      std::lock_guard lock(s.mutex);
+      const auto hw = snap->description ? snap->description->hardware : sensors::Hardware::Shimmer3;
+      if (const auto ref = calibration::alignment_reference_sensor(hw); ref && *ref != sensor) {
+        const auto ref_range = snap->ranges[std::size_t(*ref)];
+        if (const auto it = s.app.find(device); it != s.app.end() && ref_range) {
+          for (const auto& a : it->second)
+            if (a.sensor == *ref && a.range_code == *ref_range && a.origin != "device") ctx.alignment_reference = a.parameters;
+        }
       }
+      for (const auto& [key, r] : s.runs)
+        if (key.first == device && r != run) others.push_back(r);
     }
-    for (const auto& [key, r] : s.runs)
-      if (key.first == device && r != run) others.push_back(r);
-  }
-  std::vector<calibration::CalibrationRun> related;
-  related.reserve(others.size());
-  for (const auto& o : others) {
-    std::lock_guard lock(o->mutex);
-    if (!o->procedure->run().steps.empty()) related.push_back(o->procedure->run());
-  }
-  for (const auto& r : related) ctx.related_runs.push_back(&r);
-
-  Actions out;
-  calibration::Solution solution;
-  calibration::CalibrationRun recorded;
-  std::string run_id, recording_path;
-  {
-    std::lock_guard lock(run->mutex);
-    if (run->aborted) return *run->aborted;
-    if (const auto active = run->procedure->active_step()) {
-      return make_error(calibration::codes::kStepInProgress, fmt::format("step {} is still in progress", *active),
-                        "let it finish (or end it with calibration.endStep), then solve");
+    std::vector<calibration::CalibrationRun> related;
+    related.reserve(others.size());
+    for (const auto& o : others) {
+      std::lock_guard lock(o->mutex);
+      if (!o->procedure->run().steps.empty()) related.push_back(o->procedure->run());
     }
-    auto solved = run->procedure->solve(method, ctx);
-    if (!solved) return solved.error();
-    solution = *solved;
-    run->solution = solution;
-    s.drain(*run, out);
-    s.queue_recording(*run, out);
-    recorded = run->procedure->run();
-    run_id = run->id;
-    recording_path = run->recording_path;
-  }
-  const json solution_json = formats::solution_to_json(solution);
+    for (const auto& r : related) ctx.related_runs.push_back(&r);
 
-  std::optional<int64_t> history_id;
-  std::optional<Error> history_problem;
-  if (s.history) {
-    api::HistoryEntry entry{snap->record.name, caller.is_internal() ? std::string("daemon") : caller.peer,
-                            std::string(calibration::method_name(method)), recorded, solution_json, now_iso()};
-    if (auto id = s.history->record(entry)) history_id = *id;
-    else history_problem = id.error();
-  }
-  {
-    std::lock_guard lock(run->mutex);
-    run->history_id = history_id;
-  }
+    Actions out;
+    calibration::Solution solution;
+    calibration::CalibrationRun recorded;
+    std::string run_id, recording_path;
+    {
+      std::lock_guard lock(run->mutex);
+      if (run->aborted) return *run->aborted;
+      if (const auto active = run->procedure->active_step()) {
+        return make_error(calibration::codes::kStepInProgress, fmt::format("step {} is still in progress", *active),
+                          "let it finish (or end it with calibration.endStep), then solve");
+      }
+      auto solved = run->procedure->solve(method, ctx);
+      if (!solved) return solved.error();
+      solution = *solved;
+      run->solution = solution;
+      s.drain(*run, out);
+      s.queue_recording(*run, out);
+      recorded = run->procedure->run();
+      run_id = run->id;
+      recording_path = run->recording_path;
+    }
+    const json solution_json = formats::solution_to_json(solution);
 
-  AppParameters app;
-  app.sensor = sensor;
-  {
-    std::lock_guard lock(run->mutex);
-    app.range_code = run->range_code;
-  }
-  if (const auto* chip = chip_of(*snap, sensor))
-    if (const auto* spec = chip->find_code(app.range_code)) app.full_scale = spec->full_scale;
-  app.parameters = solution.parameters;
-  app.origin = std::string(calibration::method_name(method));
-  app.output_unit = solution.output_unit;
-  app.set_at = now_iso();
-  app.run = run_id;
-  app.history_id = history_id;
-  {
-    std::lock_guard lock(s.mutex);
-    s.put_app_locked(device, app);
-  }
-  out.events.push_back(s.run_event(*run, {{"type", "appParameters"}, {"range_code", app.range_code}, {"origin", app.origin}}));
-  s.finish(run, out);
-  s.log->info("run {} solved ({}); app parameters of {} at code {} set", run_id, calibration::method_name(method),
-              sensors::sensor_api_name(sensor), app.range_code);
+    std::optional<int64_t> history_id;
+    std::optional<Error> history_problem;
+    if (s.history) {
+      api::HistoryEntry entry{snap->record.name, caller.is_internal() ? std::string("daemon") : caller.peer,
+                              std::string(calibration::method_name(method)), recorded, solution_json, now_iso()};
+      if (auto id = s.history->record(entry)) history_id = *id;
+      else history_problem = id.error();
+    }
+    {
+      std::lock_guard lock(run->mutex);
+      run->history_id = history_id;
+    }
 
-  json result = {{"run", run_id},
-                 {"device", device},
-                 {"sensor", sensors::sensor_api_name(sensor)},
-                 {"method", calibration::method_name(method)},
-                 {"range_code", app.range_code},
-                 {"solution", solution_json},
-                 {"app", app_to_json(app)}};
-  if (!recording_path.empty()) result["recording"] = recording_path;
-  if (history_id) result["history_id"] = *history_id;
-  if (history_problem) result["history_error"] = formats::error_to_json(*history_problem);
-  return result;
+    AppParameters app;
+    app.sensor = sensor;
+    {
+      std::lock_guard lock(run->mutex);
+      app.range_code = run->range_code;
+    }
+    if (const auto* chip = chip_of(*snap, sensor))
+      if (const auto* spec = chip->find_code(app.range_code)) app.full_scale = spec->full_scale;
+    app.parameters = solution.parameters;
+    app.origin = std::string(calibration::method_name(method));
+    app.output_unit = solution.output_unit;
+    app.set_at = now_iso();
+    app.run = run_id;
+    app.history_id = history_id;
+    {
+      std::lock_guard lock(s.mutex);
+      s.put_app_locked(device, app);
+    }
+    out.events.push_back(s.run_event(*run, {{"type", "appParameters"}, {"range_code", app.range_code}, {"origin", app.origin}}));
+    s.finish(run, out);
+    s.log->info("run {} solved ({}); app parameters of {} at code {} set", run_id, calibration::method_name(method),
+                sensors::sensor_api_name(sensor), app.range_code);
+
+    json result = {{"run", run_id},
+                   {"device", device},
+                   {"sensor", sensors::sensor_api_name(sensor)},
+                   {"method", calibration::method_name(method)},
+                   {"range_code", app.range_code},
+                   {"solution", solution_json},
+                   {"app", app_to_json(app)}};
+    if (!recording_path.empty()) result["recording"] = recording_path;
+    if (history_id) result["history_id"] = *history_id;
+    if (history_problem) result["history_error"] = formats::error_to_json(*history_problem);
+    return result;
+  }());
 }
 
 Result<json> CalibrationManager::abort(const std::string& device, SensorKind sensor, const api::Caller& caller) {
   auto& s = *state_;
-  if (auto taken = s.take(device, caller); !taken) return taken.error();
-  auto run = s.find(device, sensor);
-  if (!run) return run_not_found(device, sensor);
-  Actions out;
-  json result;
-  {
-    std::lock_guard lock(run->mutex);
-    s.abort_locked(*run,
-                   make_error("runAborted", fmt::format("run {} was aborted by {}", run->id,
-                                                        caller.is_internal() ? "the daemon" : caller.peer)),
-                   out);
-    result = {{"run", run->id}, {"aborted", true}, {"completed_steps", run->procedure->completed_steps().size()}};
-    if (!run->recording_path.empty() && !run->procedure->run().steps.empty()) result["recording"] = run->recording_path;
-  }
-  s.finish(run, out);
-  return result;
+  const auto taken = s.take(device, caller);
+  if (!taken) return taken.error();
+  return s.keep_lease_on_success(device, *taken, [&]() -> Result<json> {
+    auto run = s.find(device, sensor);
+    if (!run) return run_not_found(device, sensor);
+    Actions out;
+    json result;
+    {
+      std::lock_guard lock(run->mutex);
+      s.abort_locked(*run,
+                     make_error("runAborted", fmt::format("run {} was aborted by {}", run->id,
+                                                          caller.is_internal() ? "the daemon" : caller.peer)),
+                     out);
+      result = {{"run", run->id}, {"aborted", true}, {"completed_steps", run->procedure->completed_steps().size()}};
+      if (!run->recording_path.empty() && !run->procedure->run().steps.empty()) result["recording"] = run->recording_path;
+    }
+    s.finish(run, out);
+    return result;
+  }());
 }
 
 std::vector<AppParameters> CalibrationManager::app_parameters(const std::string& device) const {
@@ -870,46 +898,49 @@ Result<AppParameters> CalibrationManager::set_app_parameters(const std::string& 
   auto& s = *state_;
   auto snap = s.devices.get(device);
   if (!snap) return snap.error();
-  if (auto taken = s.take(device, caller); !taken) return taken.error();
-  if (!snap->description) {
-    return make_error("notConnected", fmt::format("the hardware of {} is not known yet", device),
-                      "connect the device once (device.connect) so its chips and ranges are known");
-  }
-  const auto* chip = chip_of(*snap, sensor);
-  if (!chip) {
-    return make_error("sensorNotAvailable",
-                      fmt::format("{} has no {}", device, sensors::sensor_display_name(sensor)));
-  }
-  const sensors::RangeSpec* spec = nullptr;
-  if (range) {
-    auto selected = chip->select_range(range->full_scale, range->code);
-    if (!selected) return selected.error();
-    spec = *selected;
-  } else {
-    spec = chip->find_code(snap->ranges[std::size_t(sensor)].value_or(chip->default_code));
-  }
-  if (!spec) return make_error("invalidRange", "the sensor's current range is not known", "name the range");
-  if (auto valid = calibration::validate(parameters); !valid) {
-    return make_error(calibration::codes::kInvalidParameters, valid.error().message,
-                      "give finite offsets, non-zero sensitivities and an invertible alignment");
-  }
-  AppParameters a;
-  a.sensor = sensor;
-  a.range_code = spec->code;
-  a.full_scale = spec->full_scale;
-  a.parameters = parameters;
-  a.origin = "manual";
-  a.output_unit = std::string(sensors::unit_symbol(chip->unit));
-  a.set_at = now_iso();
-  {
-    std::lock_guard lock(s.mutex);
-    s.put_app_locked(device, a);
-  }
-  s.publish(device, {{"type", "appParameters"},
-                     {"sensor", sensors::sensor_api_name(sensor)},
-                     {"range_code", a.range_code},
-                     {"origin", a.origin}});
-  return a;
+  const auto taken = s.take(device, caller);
+  if (!taken) return taken.error();
+  return s.keep_lease_on_success(device, *taken, [&]() -> Result<AppParameters> {
+    if (!snap->description) {
+      return make_error("notConnected", fmt::format("the hardware of {} is not known yet", device),
+                        "connect the device once (device.connect) so its chips and ranges are known");
+    }
+    const auto* chip = chip_of(*snap, sensor);
+    if (!chip) {
+      return make_error("sensorNotAvailable",
+                        fmt::format("{} has no {}", device, sensors::sensor_display_name(sensor)));
+    }
+    const sensors::RangeSpec* spec = nullptr;
+    if (range) {
+      auto selected = chip->select_range(range->full_scale, range->code);
+      if (!selected) return selected.error();
+      spec = *selected;
+    } else {
+      spec = chip->find_code(snap->ranges[std::size_t(sensor)].value_or(chip->default_code));
+    }
+    if (!spec) return make_error("invalidRange", "the sensor's current range is not known", "name the range");
+    if (auto valid = calibration::validate(parameters); !valid) {
+      return make_error(calibration::codes::kInvalidParameters, valid.error().message,
+                        "give finite offsets, non-zero sensitivities and an invertible alignment");
+    }
+    AppParameters a;
+    a.sensor = sensor;
+    a.range_code = spec->code;
+    a.full_scale = spec->full_scale;
+    a.parameters = parameters;
+    a.origin = "manual";
+    a.output_unit = std::string(sensors::unit_symbol(chip->unit));
+    a.set_at = now_iso();
+    {
+      std::lock_guard lock(s.mutex);
+      s.put_app_locked(device, a);
+    }
+    s.publish(device, {{"type", "appParameters"},
+                       {"sensor", sensors::sensor_api_name(sensor)},
+                       {"range_code", a.range_code},
+                       {"origin", a.origin}});
+    return a;
+  }());
 }
 
 }  // namespace shimmercal::calibrations

@@ -43,6 +43,13 @@ struct DeviceManager::State : std::enable_shared_from_this<State> {
   struct Lease {
     api::LeaseHolder holder;
     std::weak_ptr<const void> alive;
+    uint64_t serial = 0;  // which taking of the lease this is (give_back)
+  };
+  // What a call that changes the device holds: the connection, and the serial of the lease
+  // when this call took it (0 when the caller held it already, or is the daemon).
+  struct Taken {
+    std::shared_ptr<DeviceConnection> connection;
+    uint64_t fresh = 0;
   };
   struct Entry {
     std::shared_ptr<DeviceConnection> connection;
@@ -64,6 +71,7 @@ struct DeviceManager::State : std::enable_shared_from_this<State> {
   std::map<std::string, Entry> entries;
   std::string registry_problem;
   bool closing = false;
+  uint64_t next_lease = 1;
 
   SubscriberList<api::DeviceEventListener> listeners;
 
@@ -117,12 +125,11 @@ struct DeviceManager::State : std::enable_shared_from_this<State> {
   }
 
   // Checks the lease and takes it when it is free. Events go out after the lock is released.
-  Result<std::shared_ptr<DeviceConnection>> take(const std::string& id, const api::Caller& caller,
-                                                 std::vector<api::DeviceEvent>& events) {
+  Result<Taken> take(const std::string& id, const api::Caller& caller, std::vector<api::DeviceEvent>& events) {
     const auto it = entries.find(id);
     if (it == entries.end()) return not_found(id);
     Entry& e = it->second;
-    if (caller.is_internal()) return e.connection;
+    if (caller.is_internal()) return Taken{e.connection, 0};
     if (e.lease && e.lease->alive.expired()) {
       events.push_back(lease_event(id, std::nullopt, fmt::format("the connection of client {} ended", e.lease->holder.client_id)));
       e.lease.reset();
@@ -134,22 +141,47 @@ struct DeviceManager::State : std::enable_shared_from_this<State> {
                         "others can watch it (device.get, stream.subscribe, events.subscribe); only the holder "
                         "changes it, until that client disconnects or calls device.release");
     }
-    if (!e.lease) {
-      e.lease = Lease{api::LeaseHolder{caller.client_id, caller.peer, now_iso()}, caller.alive};
-      events.push_back(lease_event(id, e.lease->holder, fmt::format("taken by {}", describe(caller))));
-    }
-    return e.connection;
+    if (e.lease) return Taken{e.connection, 0};
+    e.lease = Lease{api::LeaseHolder{caller.client_id, caller.peer, now_iso()}, caller.alive, next_lease++};
+    events.push_back(lease_event(id, e.lease->holder, fmt::format("taken by {}", describe(caller))));
+    return Taken{e.connection, e.lease->serial};
   }
 
-  Result<std::shared_ptr<DeviceConnection>> take(const std::string& id, const api::Caller& caller) {
+  Result<Taken> take(const std::string& id, const api::Caller& caller) {
     std::vector<api::DeviceEvent> events;
-    Result<std::shared_ptr<DeviceConnection>> r = not_found(id);
+    Result<Taken> r = not_found(id);
     {
       std::lock_guard lock(mutex);
       r = take(id, caller, events);
     }
     for (const auto& e : events) emit(e);
     return r;
+  }
+
+  // Ends the lease `serial` if it is still the one held: the call that took it failed.
+  void give_back(const std::string& id, uint64_t serial) {
+    std::optional<api::DeviceEvent> event;
+    {
+      std::lock_guard lock(mutex);
+      const auto it = entries.find(id);
+      if (it == entries.end() || !it->second.lease || it->second.lease->serial != serial) return;
+      event = lease_event(id, std::nullopt,
+                          fmt::format("given back: the call of client {} that took it failed",
+                                      it->second.lease->holder.client_id));
+      it->second.lease.reset();
+    }
+    emit(*event);
+  }
+
+  // `done`, giving the lease `fresh` back first when the call fails.
+  template <class T>
+  Done<T> keep_lease_on_success(const std::string& id, uint64_t fresh, Done<T> done) {
+    if (!fresh) return done;
+    return [weak = weak_from_this(), id, fresh, done = std::move(done)](Result<T> r) {
+      if (!r)
+        if (auto self = weak.lock()) self->give_back(id, fresh);
+      done(std::move(r));
+    };
   }
 
   Result<std::shared_ptr<DeviceConnection>> find(const std::string& id) const {
@@ -309,7 +341,7 @@ void DeviceManager::remove(const std::string& device, const api::Caller& caller,
       done(taken.error());
       return;
     }
-    connection = *taken;
+    connection = taken->connection;
     const bool ephemeral = connection->record().ephemeral;
     state_->entries.erase(device);
     std::erase(state_->order, device);
@@ -338,14 +370,17 @@ api::RegistryStatus DeviceManager::registry_status() const {
 
 Result<api::DeviceSnapshot> DeviceManager::get(const std::string& device) const { return state_->snapshot(device); }
 
-Result<api::LeaseHolder> DeviceManager::acquire(const std::string& device, const api::Caller& caller) {
+Result<api::LeaseClaim> DeviceManager::acquire(const std::string& device, const api::Caller& caller) {
   if (caller.is_internal()) return make_error("invalidParams", "the daemon does not take leases");
   auto taken = state_->take(device, caller);
   if (!taken) return taken.error();
   auto s = state_->snapshot(device);
   if (!s) return s.error();
-  return *s->lease;
+  // No holder in the snapshot: the caller's connection has ended meanwhile.
+  return api::LeaseClaim{s->lease.value_or(api::LeaseHolder{caller.client_id, caller.peer, now_iso()}), taken->fresh};
 }
+
+void DeviceManager::give_back(const std::string& device, uint64_t taken) { state_->give_back(device, taken); }
 
 Result<void> DeviceManager::release(const std::string& device, const api::Caller& caller) {
   std::optional<api::DeviceEvent> event;
@@ -371,36 +406,36 @@ Result<void> DeviceManager::release(const std::string& device, const api::Caller
 void DeviceManager::connect(const std::string& device, const api::Caller& caller, Done<api::DeviceSnapshot> done) {
   auto c = state_->take(device, caller);
   if (!c) return done(c.error());
-  (*c)->connect(fmt::format("connect requested by {}", describe(caller)),
-                State::reply_snapshot(state_, device, std::move(done)));
+  c->connection->connect(fmt::format("connect requested by {}", describe(caller)),
+                         State::reply_snapshot(state_, device, state_->keep_lease_on_success(device, c->fresh, std::move(done))));
 }
 
 void DeviceManager::disconnect(const std::string& device, const api::Caller& caller, Done<api::DeviceSnapshot> done) {
   auto c = state_->take(device, caller);
   if (!c) return done(c.error());
-  (*c)->disconnect(fmt::format("disconnected by {}", describe(caller)),
-                   State::reply_snapshot(state_, device, std::move(done)));
+  c->connection->disconnect(fmt::format("disconnected by {}", describe(caller)),
+                            State::reply_snapshot(state_, device, state_->keep_lease_on_success(device, c->fresh, std::move(done))));
 }
 
 void DeviceManager::configure(const std::string& device, const api::ConfigureRequest& request,
                               const api::Caller& caller, Done<api::DeviceSnapshot> done) {
   auto c = state_->take(device, caller);
   if (!c) return done(c.error());
-  (*c)->configure(request, State::reply_snapshot(state_, device, std::move(done)));
+  c->connection->configure(request, State::reply_snapshot(state_, device, state_->keep_lease_on_success(device, c->fresh, std::move(done))));
 }
 
 void DeviceManager::start_streaming(const std::string& device, const api::Caller& caller,
                                     Done<api::DeviceSnapshot> done) {
   auto c = state_->take(device, caller);
   if (!c) return done(c.error());
-  (*c)->start_streaming(State::reply_snapshot(state_, device, std::move(done)));
+  c->connection->start_streaming(State::reply_snapshot(state_, device, state_->keep_lease_on_success(device, c->fresh, std::move(done))));
 }
 
 void DeviceManager::stop_streaming(const std::string& device, const api::Caller& caller,
                                    Done<api::DeviceSnapshot> done) {
   auto c = state_->take(device, caller);
   if (!c) return done(c.error());
-  (*c)->stop_streaming(State::reply_snapshot(state_, device, std::move(done)));
+  c->connection->stop_streaming(State::reply_snapshot(state_, device, state_->keep_lease_on_success(device, c->fresh, std::move(done))));
 }
 
 void DeviceManager::read_parameters(const std::string& device, Done<api::DeviceSnapshot> done) {
@@ -413,14 +448,14 @@ void DeviceManager::write_parameters(const std::string& device, const api::Param
                                      const api::Caller& caller, Done<api::WriteReport> done) {
   auto c = state_->take(device, caller);
   if (!c) return done(c.error());
-  (*c)->write_calibration(write, std::move(done));
+  c->connection->write_calibration(write, state_->keep_lease_on_success(device, c->fresh, std::move(done)));
 }
 
 void DeviceManager::reset_parameters(const std::string& device, const api::Caller& caller,
                                      Done<api::DeviceSnapshot> done) {
   auto c = state_->take(device, caller);
   if (!c) return done(c.error());
-  (*c)->reset_calibration(State::reply_snapshot(state_, device, std::move(done)));
+  c->connection->reset_calibration(State::reply_snapshot(state_, device, state_->keep_lease_on_success(device, c->fresh, std::move(done))));
 }
 
 Result<uint64_t> DeviceManager::add_sample_sink(const std::string& device, std::shared_ptr<api::SampleSink> sink) {

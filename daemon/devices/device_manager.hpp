@@ -48,7 +48,8 @@ class DeviceManager final : public api::DeviceService {
   std::vector<api::DeviceSnapshot> list() const override;
   api::RegistryStatus registry_status() const override;
   Result<api::DeviceSnapshot> get(const std::string& device) const override;
-  Result<api::LeaseHolder> acquire(const std::string& device, const api::Caller& caller) override;
+  Result<api::LeaseClaim> acquire(const std::string& device, const api::Caller& caller) override;
+  void give_back(const std::string& device, uint64_t taken) override;
   Result<void> release(const std::string& device, const api::Caller& caller) override;
   void connect(const std::string& device, const api::Caller& caller, Done<api::DeviceSnapshot> done) override;
   void disconnect(const std::string& device, const api::Caller& caller, Done<api::DeviceSnapshot> done) override;

@@ -448,6 +448,26 @@ TEST(CalibrationService, LinkDropFailsTheStepAndTheRunGoesOn) {
   EXPECT_EQ(CalibrationScript::last_completed(h.script(c, 0).settle("gyro")), "rotate-x");
 }
 
+// A calibration call that fails leaves the device as free as it was: calibration.start of a
+// sensor the Shimmer2r lacks is sensorNotAvailable and takes no lease, so another client may
+// start a run; a failing call of the holder keeps the lease it already had.
+TEST(CalibrationService, AFailedCallTakesNoLease) {
+  Harness h({"shimmer2r-bts12"});
+  ASSERT_TRUE(h.sim.ready);
+  ASSERT_TRUE(h.connected[0]);
+  const auto first = std::make_shared<TestClient>(1), second = std::make_shared<TestClient>(2);
+  const json r = h.call(first, "calibration.start", {{"device", h.ids[0]}, {"sensor", "wrAccel"}});
+  EXPECT_EQ(Harness::error_code(r), "sensorNotAvailable") << r.dump();
+  EXPECT_FALSE(h.manager->get(h.ids[0])->lease);
+  h.ok(second, "calibration.start", {{"device", h.ids[0]}, {"sensor", "lnAccel"}});
+  const json again = h.call(second, "calibration.start", {{"device", h.ids[0]}, {"sensor", "wrAccel"}});
+  EXPECT_EQ(Harness::error_code(again), "sensorNotAvailable") << again.dump();
+  ASSERT_TRUE(h.manager->get(h.ids[0])->lease);
+  EXPECT_EQ(h.manager->get(h.ids[0])->lease->client_id, 2u);
+  const json busy = h.call(first, "calibration.start", {{"device", h.ids[0]}, {"sensor", "lnAccel"}});
+  EXPECT_EQ(Harness::error_code(busy), "deviceBusy") << busy.dump();
+}
+
 TEST(CalibrationService, RangeChangeAbortsTheRun) {
   Harness h({"shimmer3-ls016"});
   ASSERT_TRUE(h.sim.ready);

@@ -552,6 +552,36 @@ TEST(DeviceManager, LeasesBelongToOneClientUntilItGoes) {
   EXPECT_FALSE(d.manager->get(rec->id)->lease);
 }
 
+// Only calls that succeed keep the lease they took: a failed call gives it back at once, so
+// another client is not refused because of a call that changed nothing. A lease held before
+// the failing call stays.
+TEST(DeviceManager, AFailedCallGivesBackTheLeaseItTook) {
+  Daemonless d;
+  auto rec = d.manager->add("tcp://127.0.0.1:1", "");  // nobody listens: connect fails
+  ASSERT_TRUE(rec);
+  auto alive_a = std::make_shared<int>(1), alive_b = std::make_shared<int>(2);
+  const auto a = client(1, alive_a), b = client(2, alive_b);
+  auto failed = d.connect(rec->id, a);
+  ASSERT_FALSE(failed);
+  EXPECT_EQ(failed.error().code, "connectionRefused");
+  EXPECT_FALSE(d.manager->get(rec->id)->lease);
+  failed = d.connect(rec->id, b);
+  ASSERT_FALSE(failed);
+  EXPECT_EQ(failed.error().code, "connectionRefused") << "refused by the first client's failed call";
+
+  auto claim = d.manager->acquire(rec->id, a);
+  ASSERT_TRUE(claim) << claim.error().message;
+  EXPECT_NE(claim->taken, 0u);
+  EXPECT_EQ(d.manager->acquire(rec->id, a)->taken, 0u);  // held already: nothing taken
+  EXPECT_FALSE(d.connect(rec->id, a));
+  ASSERT_TRUE(d.manager->get(rec->id)->lease);
+  EXPECT_EQ(d.manager->get(rec->id)->lease->client_id, 1u);
+  d.manager->give_back(rec->id, claim->taken + 1);  // not that lease: nothing happens
+  EXPECT_TRUE(d.manager->get(rec->id)->lease);
+  d.manager->give_back(rec->id, claim->taken);
+  EXPECT_FALSE(d.manager->get(rec->id)->lease);
+}
+
 TEST(DeviceManager, ConnectFailureIsReportedAndNotRetried) {
   Daemonless d;
   auto rec = d.manager->add("tcp://127.0.0.1:1", "");
