@@ -512,6 +512,9 @@ TEST_F(Devices, MissingAckNackAndWriteVerifyMismatchAreClearErrors) {
 }
 
 TEST_F(Devices, BadRequestsGetNamedErrorsAndTheDaemonKeepsServing) {
+  // sim-5 must be disconnected for the notConnected case; an earlier test of the suite may
+  // have connected it (the suite shares one daemon).
+  ok("device.disconnect", {{"device", "sim-5"}});
   struct Case {
     std::string method;
     json params;
