@@ -66,12 +66,19 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
   std::string peer() const override { return peer_; }
   bool authenticated() const override { return authenticated_; }
   void set_authenticated() override { authenticated_ = true; }
+  // Every call of the request is admitted or refused here; a request whose every call was
+  // refused is answered 429 (rate limit) or 503 (draining) with Retry-After (finish_rpc).
   Result<void> admit_call() override {
-    if (state_->draining) return state_->shutting_down_error();
+    if (state_->draining) {
+      refusal_ = {http::status::service_unavailable, ServerState::kDrainRetryAfterS};
+      return state_->shutting_down_error();
+    }
     if (!bucket_.try_take()) {
       state_->metrics.rate_limited.inc();
-      return state_->rate_limit_error();
+      refusal_ = {http::status::too_many_requests, bucket_.retry_after_s()};
+      return state_->rate_limit_error(refusal_.retry_after_s);
     }
+    ++admitted_;
     return {};
   }
   api::NotificationChannel* notifications() override { return nullptr; }
@@ -153,6 +160,7 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
       const bool draining = state_->draining;
       Response res = with_body(req, draining ? http::status::service_unavailable : http::status::ok,
                                "application/json", draining ? R"({"status":"draining"})" "\n" : R"({"status":"ok"})" "\n");
+      if (draining) res.set(http::field::retry_after, std::to_string(ServerState::kDrainRetryAfterS));
       return send(std::move(res));
     }
     if (path == "/openrpc.json") return send(with_body(req, http::status::ok, "application/json", state_->openrpc_json));
@@ -215,6 +223,8 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
     const unsigned version = req.version();
     const bool keep_alive = req.keep_alive();
     const std::string body = std::move(req.body());
+    admitted_ = 0;
+    refusal_ = {};
     state_->dispatcher.handle(body, shared_from_this(), [self = shared_from_this(), version, keep_alive](api::Reply r) {
       if (self->state_->stopped) return;
       net::post(self->stream_.get_executor(), [self, version, keep_alive, r = std::move(r)]() mutable {
@@ -232,6 +242,11 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
     if (nothing_owed) {
       res.erase(http::field::content_type);
       res.erase(http::field::content_length);
+    } else if (admitted_ == 0 && refusal_.retry_after_s > 0) {
+      // Nothing was admitted: say so the way HTTP clients and proxies understand (curl
+      // --retry, urllib, requests' Retry) and keep the JSON-RPC error body.
+      res.result(refusal_.status);
+      res.set(http::field::retry_after, std::to_string(refusal_.retry_after_s));
     }
     for (auto& hook : r.after_queued) hook();
     send(std::move(res));
@@ -358,6 +373,14 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
   std::string peer_;
   TokenBucket bucket_;
   std::atomic<bool> authenticated_{false};
+  // The calls of the request being answered: admitted, and the last refusal (HTTP status and
+  // Retry-After; retry_after_s 0 when none). One request at a time, on the session's strand.
+  struct Refusal {
+    http::status status = http::status::ok;
+    int retry_after_s = 0;
+  };
+  int admitted_ = 0;
+  Refusal refusal_;
   bool busy_ = false;      // a request is being answered
   bool upgraded_ = false;  // the socket went to a WebSocket session
   std::string_view route_ = "other";
@@ -365,14 +388,18 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
 
 // ---- connections over the limit ------------------------------------------------------
 
-// Answers 503 and closes gracefully (reading until the client closes, bounded in time), so
-// the client sees the status instead of a reset.
+// Answers 503 with Retry-After and closes gracefully (reading until the client closes,
+// bounded in time), so the client sees the status instead of a reset: beyond the connection
+// limit, and for every new connection while the daemon drains (the listener stays open until
+// the process ends, so a restarting daemon tells clients when to come back).
 class RejectedConnection : public std::enable_shared_from_this<RejectedConnection> {
  public:
-  explicit RejectedConnection(tcp::socket&& s) : stream_(std::move(s)) {}
+  enum class Why { ConnectionLimit, Draining };
+  RejectedConnection(tcp::socket&& s, Why why) : stream_(std::move(s)), why_(why) {}
   void run() {
     stream_.expires_after(std::chrono::seconds(2));
-    net::async_write(stream_, net::buffer(kResponse), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+    const std::string_view response = why_ == Why::Draining ? kDraining : kTooMany;
+    net::async_write(stream_, net::buffer(response), [self = shared_from_this()](beast::error_code ec, std::size_t) {
       if (ec) return;
       beast::error_code ignored;
       self->stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
@@ -386,10 +413,23 @@ class RejectedConnection : public std::enable_shared_from_this<RejectedConnectio
       if (!ec) self->drain_input();
     });
   }
-  static constexpr std::string_view kResponse =
+  static constexpr std::string_view kTooMany =
       "HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\nRetry-After: 5\r\n"
       "Connection: close\r\nContent-Length: 52\r\n\r\ntoo many connections; close one and try again later\n";
+  // The JSON-RPC error a call would get (shuttingDown, -32003); Retry-After as kDrainRetryAfterS.
+  static constexpr std::string_view kDrainingBody =
+      R"j({"jsonrpc":"2.0","id":null,"error":{"code":-32003,"message":"the daemon is shutting down and takes no )j"
+      R"j(new requests","data":{"code":"shuttingDown","hint":"reconnect once it is back (retry after 5 s)"}}})j"
+      "\n";
+  static constexpr std::string_view kDraining =
+      "HTTP/1.1 503 Service Unavailable\r\nContent-Type: application/json\r\nRetry-After: 5\r\n"
+      "Connection: close\r\nContent-Length: 202\r\n\r\n"
+      R"j({"jsonrpc":"2.0","id":null,"error":{"code":-32003,"message":"the daemon is shutting down and takes no )j"
+      R"j(new requests","data":{"code":"shuttingDown","hint":"reconnect once it is back (retry after 5 s)"}}})j"
+      "\n";
+  static_assert(kDrainingBody.size() == 202, "Content-Length of kDraining");
   beast::tcp_stream stream_;
+  Why why_;
   std::array<char, 1024> sink_{};
 };
 
@@ -464,10 +504,12 @@ class Listener : public std::enable_shared_from_this<Listener> {
         state_->metrics.rejected_connection_limit.inc();
         state_->log->warn("refusing a connection from {}: {} connections are open (max_connections)",
                           endpoint_text(socket), state_->options.max_connections);
-        std::make_shared<RejectedConnection>(std::move(socket))->run();
+        std::make_shared<RejectedConnection>(std::move(socket), RejectedConnection::Why::ConnectionLimit)->run();
       } else {
         std::make_shared<HttpSession>(std::move(socket), state_)->run();
       }
+    } else {
+      std::make_shared<RejectedConnection>(std::move(socket), RejectedConnection::Why::Draining)->run();
     }
     do_accept();
   }
@@ -542,9 +584,14 @@ std::vector<ListenAddress> Server::bound() const { return impl_->bound; }
 void Server::drain(std::function<void()> done) {
   auto& state = *impl_->state;
   state.draining = true;
-  for (auto& l : impl_->listeners) l->stop();
+  // The listeners stay open: new connections are answered 503 with Retry-After until the
+  // process ends.
   for (auto& s : state.sessions()) s->drain();
-  state.when_empty([&io = impl_->io, done = std::move(done)] { net::post(io, done); });
+  // Once the last session has gone, the listeners close too (nothing is left to finish).
+  state.when_empty([impl = impl_, done = std::move(done)] {
+    for (auto& l : impl->listeners) l->stop();
+    net::post(impl->io, done);
+  });
 }
 
 void Server::close_all() {

@@ -82,16 +82,17 @@ void ServerState::when_empty(std::function<void()> done) {
   done();
 }
 
-Error ServerState::rate_limit_error() const {
+Error ServerState::rate_limit_error(int retry_after_s) const {
   return make_error("rateLimited",
                     fmt::format("too many requests: this connection may make {} calls a second (bursts of {})",
                                 options.rate_limit_per_s, options.rate_limit_burst),
-                    "slow down; retry after a short pause");
+                    fmt::format("slow down: retry after {} s (over HTTP the Retry-After header says the same)",
+                                retry_after_s));
 }
 
 Error ServerState::shutting_down_error() const {
   return make_error("shuttingDown", "the daemon is shutting down and takes no new requests",
-                    "reconnect once it is back");
+                    fmt::format("reconnect once it is back (retry after {} s)", kDrainRetryAfterS));
 }
 
 }  // namespace shimmercal::server

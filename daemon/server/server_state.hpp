@@ -69,8 +69,11 @@ struct ServerState {
 
   bool token_required() const { return !options.token.empty(); }
   bool token_matches(std::string_view t) const { return token_required() && token_equal(t, options.token); }
-  Error rate_limit_error() const;
+  // rateLimited, with the wait the client should make (HTTP sends it as Retry-After too).
+  Error rate_limit_error(int retry_after_s) const;
   Error shutting_down_error() const;
+  // Retry-After of a 503 while draining: a restart takes about this long.
+  static constexpr int kDrainRetryAfterS = 5;
 
  private:
   mutable std::mutex mutex_;

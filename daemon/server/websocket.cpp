@@ -63,7 +63,7 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
     if (draining_) return state_->shutting_down_error();
     if (!bucket_.try_take()) {
       state_->metrics.rate_limited.inc();
-      return state_->rate_limit_error();
+      return state_->rate_limit_error(bucket_.retry_after_s());
     }
     return {};
   }

@@ -743,6 +743,53 @@ TEST(ServerLifecycle, SigtermFinishesInFlightWorkThenClosesAndExitsZero) {
   EXPECT_NE(d.log().find("all connections closed"), std::string::npos) << d.log();
 }
 
+// rateLimited over HTTP: a request whose every call was refused is 429 with Retry-After (the
+// wait until the connection's next token) and the JSON-RPC error body; a request with some
+// calls answered stays 200.
+TEST(ServerLifecycle, RateLimitedRequestIs429WithRetryAfter) {
+  DaemonProcess d({"--test-source", "--rate-limit-per-s", "0.5", "--rate-limit-burst", "2"});
+  ASSERT_TRUE(d.start()) << d.log();
+  const std::string batch = json::array({rpc(1, "server.info"), rpc(2, "server.info"), rpc(3, "server.info")}).dump();
+  const std::string single = rpc(4, "server.info").dump();
+  auto post = [](const std::string& body, bool close) {
+    return "POST /rpc HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n" +
+           std::string(close ? "Connection: close\r\n" : "") + "Content-Length: " + std::to_string(body.size()) +
+           "\r\n\r\n" + body;
+  };
+  const std::string out = raw_exchange(d.port(), post(batch, false) + post(single, true));
+  EXPECT_EQ(out.rfind("HTTP/1.1 200", 0), 0u) << out;
+  const auto second = out.find("HTTP/1.1 ", 1);
+  ASSERT_NE(second, std::string::npos) << out;
+  const std::string refused = out.substr(second);
+  EXPECT_EQ(refused.rfind("HTTP/1.1 429", 0), 0u) << refused;
+  EXPECT_NE(refused.find("Retry-After: 2\r\n"), std::string::npos) << refused;
+  EXPECT_NE(refused.find(R"("code":"rateLimited")"), std::string::npos) << refused;
+  EXPECT_NE(refused.find("retry after 2 s"), std::string::npos) << refused;
+}
+
+// While draining, new connections are answered 503 with Retry-After and the shuttingDown
+// error, instead of being refused by a closed port.
+TEST(ServerLifecycle, DrainingAnswers503WithRetryAfter) {
+  DaemonProcess d({"--test-source"});
+  ASSERT_TRUE(d.start()) << d.log();
+  WsClient c;
+  ASSERT_FALSE(c.connect(d.port()).ec);
+  ASSERT_TRUE(c.send(rpc(1, "test.delay", {{"ms", 1500}})));
+  std::this_thread::sleep_for(100ms);
+  d.signal(SIGTERM);
+  std::this_thread::sleep_for(200ms);
+  for (const HttpReply& r : {http_request(d.port(), http::verb::get, "/healthz"), rpc_post(d.port(), rpc(2, "server.info"))}) {
+    EXPECT_EQ(r.status, 503u) << r.ec.message() << " " << r.body;
+    EXPECT_EQ(r.header("retry-after"), "5");
+    EXPECT_EQ(r.json_body()["error"]["data"]["code"], "shuttingDown") << r.body;
+  }
+  EXPECT_EQ(c.wait_response(1, 5s)["result"]["delayed_ms"], 1500);
+  EXPECT_EQ(c.read(5s).kind, WsClient::Frame::Closed);  // the close handshake ends the drain
+  const auto status = d.wait_exit(5s);
+  ASSERT_TRUE(status.has_value()) << d.log();
+  EXPECT_EQ(*status, 0);
+}
+
 TEST(ServerLifecycle, SecondSigtermExitsImmediately) {
   DaemonProcess d({"--test-source"});
   ASSERT_TRUE(d.start()) << d.log();
