@@ -8,6 +8,7 @@
 
 #include "core/calibration/errors.hpp"
 #include "core/calibration/run.hpp"
+#include "core/formats/parameter_units.hpp"
 #include "core/formats/solution_json.hpp"
 #include "core/protocol/calibration_block.hpp"
 
@@ -16,10 +17,8 @@ namespace {
 
 using nlohmann::json;
 
-Schema device_schema() { return Schema::string().min_length(1).describe("device id (devices.list)"); }
-Schema sensor_schema() {
-  return Schema::string().one_of({"lnAccel", "wrAccel", "gyro", "mag"}).describe("the sensor being calibrated");
-}
+Schema device_schema() { return device_id_schema(); }
+Schema sensor_schema() { return api::sensor_schema("the sensor being calibrated (accel means lnAccel)"); }
 Schema step_schema() {
   std::vector<std::string> names(std::begin(calibration::kStepNames), std::end(calibration::kStepNames));
   names.emplace_back(calibration::kAnyFaceStep);
@@ -87,6 +86,7 @@ bool same_on_device(const calibration::CalibrationParameters& app, const calibra
 // current range.
 Result<json> parameters_document(const DeviceSnapshot& snap, const std::vector<AppParameters>& app,
                                  const std::string& source, const json& p) {
+  if (source != "app") return device_parameters_document(snap, source, p);
   if (!snap.description) {
     return make_error("notConnected", fmt::format("the hardware of {} is not known yet", snap.record.id),
                       "connect the device once (device.connect)");
@@ -118,24 +118,14 @@ Result<json> parameters_document(const DeviceSnapshot& snap, const std::vector<A
     json e = {{"sensor", sensors::sensor_api_name(sensor)},
               {"chip", sensors::chip_name(chip->chip)},
               {"range", range_json(chip, code)}};
-    if (source == "defaults") {
-      e["parameters"] = formats::parameters_to_json(chip->find_code(code)->defaults);
-      e["origin"] = "datasheet";
-    } else if (source == "device") {
-      if (!on_device) {
-        e["parameters"] = nullptr;
-        e["origin"] = "unknown";
-        e["note"] = "this firmware keeps one calibration per sensor; only the range current at the last read is known";
-      } else {
-        e["parameters"] = formats::parameters_to_json(on_device->parameters);
-        e["origin"] = on_device->source == protocol::ParameterSource::Stored ? "stored" : "datasheet";
-      }
-    } else {
+    std::string output_unit;  // the app's may be a magnetometer's local unit
+    {
       // The application column starts with what the device holds (the manual's behaviour).
       if (in_app) {
         e["parameters"] = formats::parameters_to_json(in_app->parameters);
         e["origin"] = in_app->origin;
         e["output_unit"] = in_app->output_unit;
+        output_unit = in_app->output_unit;
         e["set_at"] = in_app->set_at;
         if (!in_app->run.empty()) e["run"] = in_app->run;
         if (in_app->history_id) e["history_id"] = *in_app->history_id;
@@ -153,6 +143,7 @@ Result<json> parameters_document(const DeviceSnapshot& snap, const std::vector<A
           in_app && (!on_device || !same_on_device(in_app->parameters, on_device->parameters, sensor,
                                                    snap.description->hardware));
     }
+    if (e["parameters"].is_object()) e["units"] = formats::parameter_units_json(sensor, output_unit);
     entries.push_back(std::move(e));
   }
   return json{{"device", snap.record.id}, {"source", source}, {"sensors", std::move(entries)}};
@@ -187,7 +178,8 @@ struct WriteChain {
       self->written.push_back({{"sensor", sensors::sensor_api_name(r->stored.sensor)},
                                {"range_code", r->stored.range_code},
                                {"method", r->method},
-                               {"parameters", formats::parameters_to_json(r->stored.parameters)}});
+                               {"parameters", formats::parameters_to_json(r->stored.parameters)},
+                               {"units", formats::parameter_units_json(r->stored.sensor)}});
       step(self, i + 1);
     });
   }
@@ -296,10 +288,14 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
       .summary = "The run of (device, sensor): range, steps done and pending, the step in progress, the solution.",
       .description =
           "Anyone may read it; it does not take the device. device_time_s is the device time (s) of the last "
-          "sample the run has seen; motion {still, still_since_s, last_moved_s} is what the stillness detector "
-          "saw, between steps too, in the same device time: after moving the device, a script waits until "
-          "last_moved_s is later than device_time_s was when it started moving and still is true again, then "
-          "begins the static step.",
+          "sample the run has seen (0 before the first; the device's clock, not the emulator's time_s nor the "
+          "host's); motion {still, judged, still_since_s, last_moved_s} is what the stillness detector saw, "
+          "between steps too, in the same device time. judged is false until the detector has seen its first "
+          "window (about a second of samples): still says nothing before. To capture a face after moving the "
+          "device, begin step face with faces [that face]: it waits until the device lies still on it. For other "
+          "static steps, a script waits until judged and still are true and last_moved_s is later than "
+          "device_time_s was when the motion started; a motion that does not move the device (the face already "
+          "up) never changes last_moved_s, so compare the attitude first.",
       .params = Schema::object(device_and_sensor()),
       .result = document(),
       .errors = {"deviceNotFound", "runNotFound"},

@@ -4,6 +4,8 @@
 
 #include <cmath>
 
+#include "core/formats/parameter_units.hpp"
+#include "core/sensors/sensor_names.hpp"
 #include "core/util/iso_time.hpp"
 
 namespace shimmercal::api {
@@ -70,6 +72,7 @@ json stored_json(const protocol::StoredCalibration& c, std::optional<sensors::Ch
   json j = {{"sensor", sensors::sensor_api_name(c.sensor)},
             {"range", range_json(c.sensor, chip, c.range_code)},
             {"parameters", parameters_json(c.parameters)},
+            {"units", formats::parameter_units_json(c.sensor)},
             {"source", protocol::parameter_source_name(c.source)},
             {"block_state", protocol::block_state_name(c.block_state)}};
   if (c.calibrated_at_ticks != 0) {
@@ -168,11 +171,9 @@ Result<uint8_t> resolve_range(const DeviceSnapshot& s, SensorKind sensor, const 
 
 // ---- Schemas
 
-Schema device_id() { return Schema::string().min_length(1).max_length(256).describe("device id (devices.list)"); }
+Schema device_id() { return device_id_schema(); }
 Schema device_params() { return Schema::object({required_field("device", device_id())}); }
-Schema sensor_name() {
-  return Schema::string().one_of({"lnAccel", "accel", "wrAccel", "gyro", "mag"}).describe("accel means lnAccel");
-}
+Schema sensor_name() { return sensor_schema("lnAccel, wrAccel, gyro, mag; accel means lnAccel"); }
 Schema vec3(std::string what) {
   // Exactly three: arrays of any other length are refused by the check below the schema.
   return Schema::array(Schema::number()).max_items(3).describe(std::move(what));
@@ -232,6 +233,80 @@ DeviceService::Done<DeviceSnapshot> reply_snapshot(const Responder& respond) {
 }
 
 }  // namespace
+
+Result<json> device_parameters_document(const DeviceSnapshot& s, const std::string& source, const json& p) {
+  if (!s.description) {
+    return make_error("notConnected", fmt::format("device {} has not been connected yet, so its sensors are unknown",
+                                                  s.record.id),
+                      "connect it once (device.connect); its identity is kept afterwards");
+  }
+  std::optional<SensorKind> only;
+  if (p.contains("sensor")) {
+    auto sensor = sensor_param(p);
+    if (!sensor) return sensor.error();
+    only = *sensor;
+  }
+  auto range = range_param(p, "params");
+  if (!range) return range.error();
+  json entries = json::array();
+  for (const SensorKind sensor : sensors::kAllSensorKinds) {
+    if (only && *only != sensor) continue;
+    const auto chip = s.description->chips.of(sensor);
+    if (!only && !chip) continue;
+    auto code = resolve_range(s, sensor, *range);
+    if (!code) {
+      if (only) return code.error();
+      continue;  // a sensor without datasheet values here
+    }
+    json e;
+    if (source == "defaults") {
+      const auto d = sensors::default_parameters(sensor, *chip, *code);
+      if (!d) return make_error("sensorNotAvailable", "no datasheet defaults for this sensor");
+      e = {{"sensor", sensors::sensor_api_name(sensor)},
+           {"range", range_json(sensor, chip, *code)},
+           {"parameters", parameters_json(*d)},
+           {"units", formats::parameter_units_json(sensor)},
+           {"origin", "datasheet"}};
+    } else {
+      const auto it = std::find_if(s.calibration.begin(), s.calibration.end(),
+                                   [&](const auto& c) { return c.sensor == sensor && c.range_code == *code; });
+      if (it == s.calibration.end()) {
+        const std::string label = range_json(sensor, chip, *code).value("label", "this range");
+        const std::string hint = s.calibration_per_range ? "read it again with params.readFromDevice"
+                                                         : "this firmware keeps one slot per sensor: configure the "
+                                                           "range and call params.readFromDevice";
+        if (only) {
+          return make_error("parameterSourceUnavailable",
+                            fmt::format("the {} calibration at {} was not read from device {}",
+                                        sensors::sensor_display_name(sensor), label, s.record.id),
+                            hint);
+        }
+        e = {{"sensor", sensors::sensor_api_name(sensor)},
+             {"range", range_json(sensor, chip, *code)},
+             {"parameters", nullptr},
+             {"origin", "unknown"},
+             {"note", hint}};
+      } else {
+        e = stored_json(*it, chip);  // with block_state and calibrated_at
+        e["origin"] = it->source == protocol::ParameterSource::Stored ? "stored" : "datasheet";
+        e.erase("source");
+      }
+    }
+    e["chip"] = sensors::chip_name(*chip);
+    entries.push_back(std::move(e));
+  }
+  return json{{"device", s.record.id}, {"source", source}, {"sensors", std::move(entries)}};
+}
+
+Schema device_id_schema() {
+  return Schema::string().min_length(1).max_length(kMaxDeviceIdLength).describe("device id (devices.list)");
+}
+
+Schema sensor_schema(std::string description) {
+  return Schema::string()
+      .one_of(std::vector<std::string>(std::begin(sensors::kSensorNames), std::end(sensors::kSensorNames)))
+      .describe(std::move(description));
+}
 
 Caller caller_of(const std::shared_ptr<ClientSession>& client) {
   return Caller{client->client_id(), client->peer(), client->lease_token()};
@@ -345,19 +420,28 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
       .name = "devices.add",
       .summary = "Registers a device by URI (/dev/rfcomm0, bt://00:06:66:..., tcp://127.0.0.1:5000); persisted.",
       .description = "Adding a URI that is already registered returns its record. The id is the Bluetooth address "
-                     "when the URI has one, else the canonical URI.",
+                     "when the URI has one, else the canonical URI, and follows the one rule of device ids (at most "
+                     "256 characters): a URI whose id would be longer is refused (invalidUri). A device path is "
+                     "checked at once: one that does not exist is noSuchDevice, one that is not a character device "
+                     "(a file, directory, FIFO, socket) notASerialPort; what only a connect can tell is in "
+                     "`warnings` ({code, message, hint}: a character device that is not a terminal, one the daemon "
+                     "may not open). TCP and Bluetooth URIs are checked when they connect.",
       .params = Schema::object({
           required_field("uri", Schema::string().min_length(1).max_length(512)),
           optional_field("name", Schema::string().max_length(128).describe("for people")),
       }),
       .result = Schema::object({required_field("id", Schema::string()), required_field("uri", Schema::string())})
                     .allow_other_fields(),
-      .errors = {"invalidUri", "registryWriteFailed"},
+      .errors = {"invalidUri", "noSuchDevice", "notASerialPort", "registryWriteFailed"},
       .handler =
           [svc](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
-            auto r = svc->add(p["uri"].get<std::string>(), p.value("name", ""));
+            std::vector<Error> warnings;
+            auto r = svc->add(p["uri"].get<std::string>(), p.value("name", ""), &warnings);
             if (!r) return respond.error(r.error());
-            respond.result(record_json(*r));
+            json result = record_json(*r);
+            result["warnings"] = json::array();
+            for (const auto& w : warnings) result["warnings"].push_back(error_json(w));
+            respond.result(std::move(result));
           },
   });
   table.add(MethodSpec{
@@ -522,11 +606,12 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
   table.add(MethodSpec{
       .name = "params.get",
       .summary = "Calibration parameters (one sensor or all) at a range (the current range when absent): app, device or defaults.",
-      .description = "With a sensor and source device or defaults: that sensor's parameters (source device: what "
-                     "the device holds, or the datasheet defaults it falls back to, with source datasheetDefault; "
-                     "defaults: the chip's datasheet values). Without a sensor, or with source app: "
-                     "{device, source, sensors: [...]}, one entry per sensor (or the one asked) with chip, range, "
-                     "parameters and origin; for app (what the application holds: a solved run, manual entry, "
+      .description = "One shape for every source: {device, source, sensors: [...]}, one entry per sensor of the "
+                     "device (or the one asked) with sensor, chip, range, parameters, units and origin. Source "
+                     "device: what the device holds (origin stored, or datasheet for the defaults it falls back "
+                     "to; block_state, calibrated_at); a range not read is origin unknown with a note, or "
+                     "parameterSourceUnavailable when that sensor was asked for. Source defaults: the chip's "
+                     "datasheet values. Source app (what the application holds: a solved run, manual entry, "
                      "else the device's values) also differs_from_device, compared at the device's resolution "
                      "(whole counts; alignment and gyroscope sensitivity in hundredths), so values written with "
                      "params.writeToDevice read as the same: the manual's blue display. Units as in the manual: "
@@ -538,57 +623,27 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
           optional_field("range_code", range_code()),
           optional_field("source", Schema::string().one_of({"device", "defaults", "app"}), "device"),
       }),
-      .result = Schema::object({}).allow_other_fields().describe(
-          "with a sensor (device, defaults): sensor, range, parameters, source; otherwise device, source, sensors"),
+      .result = Schema::object({required_field("device", Schema::string()), required_field("source", Schema::string()),
+                                required_field("sensors", Schema::array(Schema::object({}).allow_other_fields()))}),
       .errors = {"deviceNotFound", "notConnected", "sensorNotAvailable", "invalidRange", "parameterSourceUnavailable"},
       .handler =
           [svc, app](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
             auto s = svc->get(p["device"].get<std::string>());
             if (!s) return respond.error(s.error());
-            const AppParameterSource* a = app ? *app : nullptr;
-            if (!p.contains("sensor") || p["source"] == "app") {
-              if (!a) {
-                if (!p.contains("sensor"))
-                  return reply_error(respond, field_error("params.sensor", "name a sensor", "lnAccel, wrAccel, gyro or mag"));
-                return respond.error(make_error("parameterSourceUnavailable",
-                                                "no calibration service runs in this daemon, so there are no app parameters",
-                                                "use source \"device\" or \"defaults\""));
-              }
-              auto doc = a->parameters_document(*s, p["source"].get<std::string>(), p);
-              if (!doc) return respond.error(doc.error());
+            if (p["source"] != "app") {
+              auto doc = device_parameters_document(*s, p["source"].get<std::string>(), p);
+              if (!doc) return reply_error(respond, doc.error());
               return respond.result(std::move(*doc));
             }
-            auto sensor = sensor_param(p);
-            if (!sensor) return reply_error(respond, sensor.error());
-            auto range = range_param(p, "params");
-            if (!range) return reply_error(respond, range.error());
-            auto code = resolve_range(*s, *sensor, *range);
-            if (!code) return reply_error(respond, code.error());
-            const auto chip = s->description->chips.of(*sensor);
-            const auto source = p["source"].get<std::string>();
-            json out = {{"sensor", sensors::sensor_api_name(*sensor)}, {"range", range_json(*sensor, chip, *code)}};
-            if (source == "defaults") {
-              const auto d = sensors::default_parameters(*sensor, *chip, *code);
-              if (!d) return respond.error(make_error("sensorNotAvailable", "no datasheet defaults for this sensor"));
-              out["parameters"] = parameters_json(*d);
-              out["source"] = "defaults";
-            } else {
-              const auto it = std::find_if(s->calibration.begin(), s->calibration.end(), [&](const auto& c) {
-                return c.sensor == *sensor && c.range_code == *code;
-              });
-              if (it == s->calibration.end()) {
-                return respond.error(make_error(
-                    "parameterSourceUnavailable",
-                    fmt::format("the {} calibration at {} was not read from device {}",
-                                sensors::sensor_display_name(*sensor), range_json(*sensor, chip, *code).value("label", "this range"),
-                                s->record.id),
-                    s->calibration_per_range ? "read it again with params.readFromDevice"
-                                             : "this firmware keeps one slot per sensor: configure the range and "
-                                               "call params.readFromDevice"));
-              }
-              out = stored_json(*it, chip);
+            const AppParameterSource* a = app ? *app : nullptr;
+            if (!a) {
+              return respond.error(make_error("parameterSourceUnavailable",
+                                              "no calibration service runs in this daemon, so there are no app parameters",
+                                              "use source \"device\" or \"defaults\""));
             }
-            respond.result(std::move(out));
+            auto doc = a->parameters_document(*s, "app", p);
+            if (!doc) return reply_error(respond, doc.error());
+            respond.result(std::move(*doc));
           },
   });
   table.add(MethodSpec{

@@ -35,6 +35,16 @@ class AppParameterSource {
 void register_device_methods(MethodTable& table, DeviceService& devices,
                              const AppParameterSource* const* app = nullptr);
 
+// params.get for sources device and defaults: {device, source, sensors: [...]} (the app
+// source's document has the same shape and comes from the AppParameterSource).
+Result<nlohmann::json> device_parameters_document(const DeviceSnapshot& snapshot, const std::string& source,
+                                                  const nlohmann::json& query);
+
+// The schemas every method uses for a device id (check_device_id's rule) and a sensor name
+// (sensors::kSensorNames, aliases included).
+Schema device_id_schema();
+Schema sensor_schema(std::string description);
+
 // The caller of a request: its client id, peer and a lifetime tied to its connection.
 Caller caller_of(const std::shared_ptr<ClientSession>& client);
 

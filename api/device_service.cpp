@@ -1,6 +1,22 @@
 #include "api/device_service.hpp"
 
+#include <fmt/format.h>
+
 namespace shimmercal::api {
+
+Result<void> check_device_id(std::string_view id) {
+  if (id.empty()) return make_error("invalidUri", "a device id must not be empty");
+  if (id.size() > kMaxDeviceIdLength)
+    return make_error("invalidUri",
+                      fmt::format("the device id would be {} characters long; ids are at most {}", id.size(),
+                                  kMaxDeviceIdLength),
+                      "name the device by a shorter path, e.g. a symlink under /dev/serial/by-id/ or a udev "
+                      "alias, or by its Bluetooth address (bt://ADDRESS)");
+  for (const char c : id)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7F)
+      return make_error("invalidUri", "a device id must not contain control characters");
+  return {};
+}
 
 std::string_view device_state_name(DeviceState s) {
   switch (s) {

@@ -57,6 +57,13 @@ struct LeaseHolder {
   std::string since;  // ISO 8601 UTC
 };
 
+// Device ids, one rule for every method and the registry: what devices.add makes of the URI
+// (the Bluetooth address, else the canonical URI), 1 to kMaxDeviceIdLength characters
+// without control characters. A URI whose id would break it is refused when it is added, so
+// every registered device can be read, connected and removed.
+inline constexpr std::size_t kMaxDeviceIdLength = 256;
+Result<void> check_device_id(std::string_view id);
+
 // A lease as a call holds it: the holder, and `taken` (non-zero) when this very call took it,
 // so that the call gives it back when it fails (DeviceService::give_back): only calls that
 // succeed keep a lease.
@@ -233,8 +240,12 @@ class DeviceService {
   // Discovery (never fails; problems are messages in the result).
   virtual void scan(std::function<void(protocol::ScanResult)> done) = 0;
 
-  // Registry. add() of a URI already registered returns its record.
-  virtual Result<DeviceRecord> add(const std::string& uri, const std::string& name) = 0;
+  // Registry. add() of a URI already registered returns its record. It checks what it can at
+  // once (a device path exists and is a character device; the id follows check_device_id)
+  // and refuses the rest; what only a connect can tell goes to `warnings` (a character device
+  // that is not a terminal, one this process may not open).
+  virtual Result<DeviceRecord> add(const std::string& uri, const std::string& name,
+                                   std::vector<Error>* warnings = nullptr) = 0;
   virtual void remove(const std::string& device, const Caller& caller, Done<void> done) = 0;
   virtual std::vector<DeviceSnapshot> list() const = 0;
   virtual RegistryStatus registry_status() const = 0;

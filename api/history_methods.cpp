@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include "api/device_methods.hpp"
 #include "core/calibration/side_by_side.hpp"
 #include "core/formats/recording.hpp"
 #include "core/formats/solution_json.hpp"
@@ -148,7 +149,7 @@ void register_history_methods(MethodTable& table, const HistoryService& history,
                      "(older) page. `persistent` is false when the daemon has no state directory and keeps the "
                      "history in memory only.",
       .params = Schema::object({
-          optional_field("device", Schema::string().min_length(1).max_length(256).describe("only this device id")),
+          optional_field("device", device_id_schema().describe("only this device id")),
           optional_field("sensor", Schema::string().one_of(sensor_names).describe("only runs of this sensor")),
           optional_field("limit", Schema::integer().minimum(1).maximum(kMaxListLimit), json(50)),
           optional_field("before", Schema::integer().minimum(1).describe("only entries older than this id")),

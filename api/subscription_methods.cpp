@@ -1,5 +1,7 @@
 #include "api/subscription_methods.hpp"
 
+#include "api/device_methods.hpp"
+
 namespace shimmercal::api {
 namespace {
 
@@ -46,7 +48,7 @@ void register_subscription_methods(MethodTable& table, const StreamService& stre
       .description = "Events are never dropped: a client that cannot read them fast enough is disconnected "
                      "(close code 1008) rather than silently missing one.",
       .params = Schema::object({optional_field(
-          "device", Schema::string().min_length(1).max_length(256).describe("only this device's events"))}),
+          "device", device_id_schema().describe("only this device's events"))}),
       .result = subscription_result(),
       .errors = {"tooManySubscriptions"},
       .requires_auth = true,
@@ -74,7 +76,7 @@ void register_subscription_methods(MethodTable& table, const StreamService& stre
       .description = "Live data is latest-wins: when the client reads slower than batches arrive, an unsent "
                      "batch is replaced by the next one (counted in /metrics as coalesced).",
       .params = Schema::object({
-          required_field("device", Schema::string().min_length(1).max_length(256)),
+          required_field("device", device_id_schema()),
           required_field("kind", Schema::string().one_of({"raw", "calibrated"}).describe(
                                      "raw ADC counts, or calibrated with the parameters in application")),
           optional_field("rate_hz", Schema::number().exclusive_minimum(0).maximum(2048).describe(

@@ -98,6 +98,9 @@ Result<std::vector<sim::DeviceProfile>> simulated_profiles(const Config& c) {
       return make_error("invalidConfig", fmt::format("simulate_profiles: {}", p.error().message),
                         fmt::format("use {} (add -newimu to a Shimmer3 LogAndStream profile for the newer chips)", known));
     }
+    // Named as configured: the log and server.info say shimmer3-ls016-newimu for the newer
+    // chips, not the base profile.
+    p->name = names[static_cast<std::size_t>(i) % names.size()];
     out.push_back(std::move(*p));
   }
   return out;

@@ -1,4 +1,5 @@
 #include "core/formats/solution_json.hpp"
+#include "core/formats/parameter_units.hpp"
 
 #include <cmath>
 #include <fmt/format.h>
@@ -80,11 +81,31 @@ json warnings_to_json(const std::vector<calibration::Warning>& warnings) {
   return out;
 }
 
+json parameter_units_json(sensors::SensorKind sensor, std::string_view output_unit) {
+  std::string per;
+  if (output_unit == "local") {
+    per = "counts per local unit (the field's magnitude taken as 1)";
+  } else if (!output_unit.empty()) {
+    per = fmt::format("counts per {}", output_unit);
+  } else {
+    switch (sensor) {
+      case sensors::SensorKind::LnAccel:
+      case sensors::SensorKind::WrAccel: per = "counts per m/s^2"; break;
+      case sensors::SensorKind::Gyro: per = "counts per deg/s"; break;
+      case sensors::SensorKind::Mag: per = "counts per Ga"; break;
+    }
+  }
+  return json{{"offset", "counts"},
+              {"sensitivity", per},
+              {"alignment", "unitless: row i is sensor axis i in the case frame"}};
+}
+
 json solution_to_json(const calibration::Solution& s) {
   json out{{"method", std::string(calibration::method_name(s.method))},
            {"sensor", std::string(sensors::sensor_api_name(s.sensor))},
            {"output_unit", s.output_unit},
            {"parameters", parameters_to_json(s.parameters)},
+           {"parameter_units", parameter_units_json(s.sensor, s.output_unit)},
            {"quality", figures_to_json(s.quality)},
            {"warnings", warnings_to_json(s.warnings)}};
   if (s.uncertainty)

@@ -160,7 +160,7 @@ class StaticStep final : public StepRunner {
     return make_error(codes::kWrongFace,
                       fmt::format("{} is up, not {} (gravity is {:.0f} deg from the {} axis)",
                                   calibration::face_name(seen), w, off, w),
-                      fmt::format("turn the device so that its {}, then begin {} again", face_posture(want), w));
+                      fmt::format("turn the device so that its {}, then begin {} again", face_direction(want), w));
   }
 
   Error no_datasheet(const StepContext& ctx) const {
@@ -274,6 +274,11 @@ class StaticStep final : public StepRunner {
 std::string face_posture(Face face) {
   const auto i = static_cast<int>(face);
   return fmt::format("+{} axis pointing {}", "xyz"[i / 2], i % 2 == 0 ? "up" : "down");
+}
+
+std::string face_direction(Face face) {
+  const auto i = static_cast<int>(face);
+  return fmt::format("+{} axis points {}", "xyz"[i / 2], i % 2 == 0 ? "up" : "down");
 }
 
 std::unique_ptr<StepRunner> make_static_step(std::string step, StaticStepSpec spec) {

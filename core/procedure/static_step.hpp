@@ -32,7 +32,9 @@ std::unique_ptr<StepRunner> make_static_step(std::string step, StaticStepSpec sp
 // `accept`: the faces it may capture (empty: any).
 std::unique_ptr<StepRunner> make_any_face_step(double window_s, std::vector<calibration::Face> accept);
 
-// "+x axis pointing up" for x+, "+x axis pointing down" for x-, ...
+// "+x axis pointing up" for x+, "+x axis pointing down" for x-, ... (after "with its")
 std::string face_posture(calibration::Face face);
+// "+x axis points up", ... (after "so that its")
+std::string face_direction(calibration::Face face);
 
 }  // namespace shimmercal::procedure

@@ -158,8 +158,13 @@ Error unrecognised(std::string_view text) {
                    "on Linux name the device path, e.g. /dev/rfcomm0 or /dev/ttyUSB0");
   }
   if (text.find(':') == std::string_view::npos) {
-    return invalid(fmt::format("'{}' is not an absolute device path", text),
-                   fmt::format("write /dev/{}", text.starts_with("dev/") ? text.substr(4) : text));
+    // A bare device name ("ttyUSB0", "dev/rfcomm0") gets its absolute path; any other
+    // relative path only the advice, never a path made up from it.
+    const std::string_view name = text.starts_with("dev/") ? text.substr(4) : text;
+    const bool device_name = !name.empty() && name.find('/') == std::string_view::npos && name.front() != '.';
+    return invalid(fmt::format("'{}' is a relative path; a device path starts with /", text),
+                   device_name ? fmt::format("write /dev/{} if that is the device", name)
+                               : std::string("give the device's absolute path, e.g. /dev/rfcomm0 or /dev/ttyUSB0"));
   }
   return invalid(fmt::format("'{}' is not a device URI", text));
 }

@@ -1,5 +1,7 @@
 #include "core/sensors/sensors.hpp"
 
+#include "core/sensors/sensor_names.hpp"
+
 #include <array>
 #include <cmath>
 #include <fmt/format.h>
@@ -184,7 +186,7 @@ std::string_view sensor_display_name(SensorKind s) {
 std::optional<SensorKind> parse_sensor_kind(std::string_view name) {
   for (SensorKind s : kAllSensorKinds)
     if (name == sensor_api_name(s)) return s;
-  if (name == "accel") return SensorKind::LnAccel;
+  if (name == kSensorNames[4]) return SensorKind::LnAccel;  // "accel"
   return std::nullopt;
 }
 

@@ -17,6 +17,7 @@
 #include "core/calibration/errors.hpp"
 #include "core/formats/procedure_json.hpp"
 #include "core/formats/recording.hpp"
+#include "core/formats/parameter_units.hpp"
 #include "core/formats/solution_json.hpp"
 #include "core/procedure/procedures.hpp"
 #include "core/util/iso_time.hpp"
@@ -68,6 +69,7 @@ json app_to_json(const AppParameters& a) {
             {"range_code", a.range_code},
             {"full_scale", a.full_scale},
             {"parameters", formats::parameters_to_json(a.parameters)},
+            {"units", formats::parameter_units_json(a.sensor, a.output_unit)},
             {"origin", a.origin},
             {"output_unit", a.output_unit},
             {"set_at", a.set_at}};
@@ -125,7 +127,9 @@ struct Run {
 
   // What the stillness detector saw last (device time), between steps too: a script can wait
   // for "moved after I asked, and still again" without knowing how far behind the stream is.
-  bool still = false;
+  // `judged` is false until the detector's first window is full (about a second of samples):
+  // before that `still` says nothing, and a run that has seen no sample has device time 0.
+  bool still = false, judged = false;
   std::optional<double> still_since_s, last_moved_s;
 
   std::optional<Waiter> waiter;
@@ -350,6 +354,7 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
     const auto* detector = run.procedure->stillness();
     if (!detector) return;
     const bool still = detector->still();
+    run.judged = detector->judged();
     if (detector->judged() && detector->state() == calibration::StillnessDetector::State::Moving) run.last_moved_s = t_s;
     if (still && !run.still) run.still_since_s = t_s;
     run.still = still;
@@ -414,7 +419,7 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
   // ---- Documents
 
   static json motion_json(const Run& run) {
-    json m = {{"still", run.still}};
+    json m = {{"still", run.still}, {"judged", run.judged}};
     if (run.still_since_s) m["still_since_s"] = *run.still_since_s;
     if (run.last_moved_s) m["last_moved_s"] = *run.last_moved_s;
     return m;

@@ -1,5 +1,13 @@
 #include "daemon/devices/device_manager.hpp"
 
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+
 #include <boost/asio/steady_timer.hpp>
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -14,6 +22,7 @@
 #include "core/util/iso_time.hpp"
 #include "daemon/devices/registry.hpp"
 #include "daemon/devices/subscriber_list.hpp"
+#include "daemon/links/link.hpp"
 
 namespace shimmercal::devices {
 
@@ -33,6 +42,45 @@ Error not_found(const std::string& id) {
 }
 
 }  // namespace
+
+Result<void> check_device_path(const std::string& path, std::vector<Error>& warnings) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) {
+    const int err = errno;
+    if (err == ENOENT || err == ENOTDIR)
+      return make_error("noSuchDevice", fmt::format("{} does not exist", path),
+                        "check the path: a USB dock appears as /dev/ttyUSB<n>, a bound Bluetooth port as "
+                        "/dev/rfcomm<n> (devices.scan lists what this host has)");
+    if (err == EACCES) {
+      warnings.push_back(make_error("permissionDenied",
+                                    fmt::format("{} cannot be examined by the daemon (permission denied)", path),
+                                    "connecting will fail until the daemon's user may open it"));
+      return {};
+    }
+    return make_error("noSuchDevice", fmt::format("{} cannot be examined: {}", path, std::strerror(err)), "");
+  }
+  if (!S_ISCHR(st.st_mode))
+    return make_error("notASerialPort",
+                      fmt::format("{} is {}, not a serial port or terminal", path, links::file_kind_phrase(st.st_mode)),
+                      "name the serial port, rfcomm or pseudo-terminal the Shimmer is on, e.g. /dev/rfcomm0 or "
+                      "/dev/ttyUSB0 (devices.scan lists them); a TCP bridge is tcp://HOST:PORT");
+  // A character device: a terminal when the kernel files it under the tty subsystem.
+  std::error_code ec;
+  const auto subsystem = std::filesystem::canonical(
+      fmt::format("/sys/dev/char/{}:{}/subsystem", major(st.st_rdev), minor(st.st_rdev)), ec);
+  if (!ec && subsystem.filename() != "tty")
+    warnings.push_back(make_error("notASerialPort",
+                                  fmt::format("{} is a character device of the kernel's {} subsystem, not a "
+                                              "terminal: connecting to it will fail",
+                                              path, subsystem.filename().string()),
+                                  "remove it (devices.remove) and add the serial port the Shimmer is on"));
+  if (::access(path.c_str(), R_OK | W_OK) != 0)
+    warnings.push_back(make_error("permissionDenied",
+                                  fmt::format("the daemon may not open {} for reading and writing", path),
+                                  "add the daemon's user to the group that owns it (dialout for serial ports), "
+                                  "then connect"));
+  return {};
+}
 
 std::string device_id_for(const protocol::DeviceUri& uri) {
   if (uri.scheme == protocol::UriScheme::Bluetooth) return uri.bt_address.to_string();
@@ -325,10 +373,20 @@ void DeviceManager::scan(std::function<void(protocol::ScanResult)> done) {
   links::async_scan(state_->io, state_->options.scan, std::move(done));
 }
 
-Result<api::DeviceRecord> DeviceManager::add(const std::string& uri, const std::string& name) {
+Result<api::DeviceRecord> DeviceManager::add(const std::string& uri, const std::string& name,
+                                             std::vector<Error>* warnings) {
   auto parsed = protocol::parse_device_uri(uri);
   if (!parsed) return parsed.error();
-  return state_->add(api::DeviceRecord{device_id_for(*parsed), protocol::to_string(*parsed), name, now_iso(), false});
+  const std::string id = device_id_for(*parsed);
+  if (auto valid = api::check_device_id(id); !valid) return valid.error();
+  std::vector<Error> found;
+  if (parsed->scheme == protocol::UriScheme::Path || parsed->scheme == protocol::UriScheme::Serial ||
+      parsed->scheme == protocol::UriScheme::Tty) {
+    if (auto usable = check_device_path(parsed->path, found); !usable) return usable.error();
+  }
+  auto added = state_->add(api::DeviceRecord{id, protocol::to_string(*parsed), name, now_iso(), false});
+  if (added && warnings) *warnings = std::move(found);
+  return added;
 }
 
 void DeviceManager::remove(const std::string& device, const api::Caller& caller, Done<void> done) {

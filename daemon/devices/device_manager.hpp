@@ -43,7 +43,8 @@ class DeviceManager final : public api::DeviceService {
 
   // api::DeviceService
   void scan(std::function<void(protocol::ScanResult)> done) override;
-  Result<api::DeviceRecord> add(const std::string& uri, const std::string& name) override;
+  Result<api::DeviceRecord> add(const std::string& uri, const std::string& name,
+                                std::vector<Error>* warnings = nullptr) override;
   void remove(const std::string& device, const api::Caller& caller, Done<void> done) override;
   std::vector<api::DeviceSnapshot> list() const override;
   api::RegistryStatus registry_status() const override;
@@ -73,5 +74,9 @@ class DeviceManager final : public api::DeviceService {
 
 // The id of a device: its Bluetooth address for bt:// URIs, else the canonical URI.
 std::string device_id_for(const protocol::DeviceUri& uri);
+// What devices.add can tell about a device path without opening it: refused when it does not
+// exist or is not a character device; warnings for a character device that is not a terminal
+// or that this process may not open.
+Result<void> check_device_path(const std::string& path, std::vector<Error>& warnings);
 
 }  // namespace shimmercal::devices

@@ -72,6 +72,8 @@ Result<std::vector<api::DeviceRecord>> registry_from_json(const std::string& tex
     auto added = text_field("added_at", false);
     if (!added) return added.error();
     if (id->empty()) return invalid(fmt::format("device {} has an empty id", i));
+    if (auto valid = api::check_device_id(*id); !valid)
+      return invalid(fmt::format("device {}: {}", i, valid.error().message));
     auto parsed = protocol::parse_device_uri(*uri);
     if (!parsed) return invalid(fmt::format("device {} ({}): {}", i, *id, parsed.error().message));
     if (!ids.insert(*id).second) return invalid(fmt::format("device id {} appears twice", *id));

@@ -128,8 +128,9 @@ OpenResult open_tty(const boost::asio::any_io_executor& executor, const std::str
   UniqueFd fd(::open(path.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC));
   if (fd.get() < 0) return errno_error(errno, LinkKind::Tty, path);
   if (::isatty(fd.get()) == 0) {
-    return make_error(std::string(codes::kNotASerialPort), fmt::format("{} is not a terminal device", path),
-                      "name a serial port or pseudo-terminal, e.g. /dev/pts/3");
+    return make_error(std::string(codes::kNotASerialPort), fmt::format("{} is not a serial port or terminal", path),
+                      "name the serial port, rfcomm or pseudo-terminal the Shimmer is on, e.g. /dev/rfcomm0 or "
+                      "/dev/pts/3");
   }
   if (auto locked = lock_exclusive(fd.get(), LinkKind::Tty, path); !locked) return locked.error();
   if (auto configured = configure_raw(fd.get(), path); !configured) return configured.error();
@@ -152,6 +153,12 @@ OpenResult open_serial(const boost::asio::any_io_executor& executor, const std::
   UniqueFd lock(::open(device.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC));
   if (lock.get() < 0) return errno_error(errno, LinkKind::Serial, path);
   if (auto locked = lock_exclusive(lock.get(), LinkKind::Serial, path); !locked) return locked.error();
+  // Not a terminal (/dev/null, /dev/zero): libserialport would only say "No such file".
+  if (::isatty(lock.get()) == 0) {
+    return make_error(std::string(codes::kNotASerialPort), fmt::format("{} is not a serial port or terminal", path),
+                      "name the serial port, rfcomm or pseudo-terminal the Shimmer is on, e.g. /dev/rfcomm0 "
+                      "(devices.scan lists them)");
+  }
 
   sp_port* raw_port = nullptr;
   if (const sp_return r = sp_get_port_by_name(device.c_str(), &raw_port); r != SP_OK) {

@@ -68,11 +68,20 @@ Result<LinkKind> choose_link(const protocol::DeviceUri& uri) {
   if (::stat(uri.path.c_str(), &st) != 0) return errno_error(errno, LinkKind::Serial, uri.path);
   if (!S_ISCHR(st.st_mode)) {
     return make_error(std::string(codes::kNotASerialPort),
-                      fmt::format("{} is not a device (it is a {})", uri.path,
-                                  S_ISDIR(st.st_mode) ? "directory" : "file"),
+                      fmt::format("{} is not a device (it is {})", uri.path, file_kind_phrase(st.st_mode)),
                       "name a serial port or pseudo-terminal, e.g. /dev/rfcomm0 or /dev/pts/3");
   }
   return detail::is_pseudo_terminal(uri.path) ? LinkKind::Tty : LinkKind::Serial;
+}
+
+std::string_view file_kind_phrase(unsigned mode) {
+  if (S_ISREG(mode)) return "a regular file";
+  if (S_ISDIR(mode)) return "a directory";
+  if (S_ISFIFO(mode)) return "a named pipe (FIFO)";
+  if (S_ISSOCK(mode)) return "a Unix socket";
+  if (S_ISBLK(mode)) return "a block device";
+  if (S_ISCHR(mode)) return "a character device";
+  return "not a device";
 }
 
 namespace detail {

@@ -99,6 +99,9 @@ class Link {
 // what the path is: a Unix98 pty slave (/dev/pts/N, or a symlink to one) is Tty, any other
 // character device is Serial. Errors: noSuchDevice, notASerialPort, permissionDenied.
 Result<LinkKind> choose_link(const protocol::DeviceUri& uri);
+// What a file is, for messages: "a regular file", "a directory", "a named pipe (FIFO)", "a
+// Unix socket", "a block device", "a character device" (st_mode of stat()).
+std::string_view file_kind_phrase(unsigned mode);
 
 using OpenResult = Result<std::unique_ptr<Link>>;
 using OpenSignature = void(OpenResult);

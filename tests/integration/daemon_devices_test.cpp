@@ -5,6 +5,7 @@
 // its own subscriber; link faults injected through the emulator's control port; and the
 // errors of bad requests, with the daemon still serving after each test.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <atomic>
@@ -293,17 +294,29 @@ TEST_F(Devices, ConnectsEveryFlavourOverPtyAndTcpAndDecodesParameters) {
   ASSERT_NE(gyro, nullptr);
   EXPECT_EQ((*gyro)["source"], "stored");
   EXPECT_NEAR((*gyro)["parameters"]["sensitivity"][0].get<double>(), 65.5, 1e-9);
-  const json p = ok("params.get", {{"device", "sim-1"}, {"sensor", "gyro"}});
+  // params.get has one shape for every source: {device, source, sensors: [...]}, parameters
+  // with their units.
+  const json all = ok("params.get", {{"device", "sim-1"}});
+  EXPECT_EQ(all["source"], "device");
+  EXPECT_EQ(all["sensors"].size(), 4u) << all.dump();
+  const json p = ok("params.get", {{"device", "sim-1"}, {"sensor", "gyro"}})["sensors"][0];
   EXPECT_EQ(p["parameters"], (*gyro)["parameters"]);
   EXPECT_EQ(p["parameters"]["alignment"].size(), 3u);
+  EXPECT_EQ(p["origin"], "stored");
+  EXPECT_EQ(p["units"]["sensitivity"], "counts per deg/s") << p.dump();
+  EXPECT_EQ(p["units"]["offset"], "counts");
   // BtStream starts blank: the datasheet defaults are in effect and say so.
-  EXPECT_EQ(ok("params.get", {{"device", "sim-2"}, {"sensor", "gyro"}})["source"], "datasheetDefault");
+  EXPECT_EQ(ok("params.get", {{"device", "sim-2"}, {"sensor", "gyro"}})["sensors"][0]["origin"], "datasheet");
   const json d = ok("params.get", {{"device", "sim-1"}, {"sensor", "lnAccel"}, {"source", "defaults"}});
   EXPECT_EQ(d["source"], "defaults");
-  EXPECT_GT(d["parameters"]["sensitivity"][0].get<double>(), 0);
+  EXPECT_GT(d["sensors"][0]["parameters"]["sensitivity"][0].get<double>(), 0);
+  EXPECT_EQ(d["sensors"][0]["units"]["sensitivity"], "counts per m/s^2");
+  // "accel" is the low-noise accelerometer in every method.
+  EXPECT_EQ(ok("params.get", {{"device", "sim-1"}, {"sensor", "accel"}})["sensors"][0]["sensor"], "lnAccel");
   // Another range than the current one, from the dump.
-  const json wr = ok("params.get", {{"device", "sim-1"}, {"sensor", "wrAccel"}, {"range", 16}});
+  const json wr = ok("params.get", {{"device", "sim-1"}, {"sensor", "wrAccel"}, {"range", 16}})["sensors"][0];
   EXPECT_EQ(wr["range"]["full_scale"], 16);
+  EXPECT_EQ(wr["range"]["unit"], "g");
   const json re = ok("params.readFromDevice", {{"device", "sim-1"}});
   EXPECT_EQ(re["calibration"], s["sim-1"]["calibration"]);
 }
@@ -499,7 +512,7 @@ TEST_F(Devices, MissingAckNackAndWriteVerifyMismatchAreClearErrors) {
   // The devices still work afterwards.
   EXPECT_NEAR(ok("device.configure", {{"device", "sim-4"}, {"rate_hz", 102.4}})["rate_hz"].get<double>(), 102.4, 0.1);
   // Write-verify: the device stores something else than was written.
-  json params = ok("params.get", {{"device", "sim-1"}, {"sensor", "gyro"}})["parameters"];
+  json params = ok("params.get", {{"device", "sim-1"}, {"sensor", "gyro"}})["sensors"][0]["parameters"];
   params["offset"][0] = params["offset"][0].get<double>() + 5;
   ASSERT_TRUE(control.command("fault 0 bad-write").value("ok", false));
   e = error_of(call("params.writeToDevice", {{"device", "sim-1"}, {"sensor", "gyro"}, {"parameters", params}}));
@@ -509,6 +522,40 @@ TEST_F(Devices, MissingAckNackAndWriteVerifyMismatchAreClearErrors) {
   const json w = ok("params.writeToDevice", {{"device", "sim-1"}, {"sensor", "gyro"}, {"parameters", params}});
   EXPECT_EQ(w["stored"]["parameters"]["offset"][0], params["offset"][0]) << w.dump();
   EXPECT_EQ(w["stored"]["source"], "stored");
+}
+
+// devices.add checks what it can at once (the id rule, the path exists and is a character
+// device) and warns about the rest; whatever it registers can be read and removed.
+TEST_F(Devices, AddChecksWhatItCanAtOnceAndEveryAddedDeviceCanBeRemoved) {
+  const auto dir = make_temp_dir("add");
+  const std::string fifo = (dir / "fifo").string();
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const struct {
+    std::string uri, code, text;
+  } refused[] = {
+      {"/etc/passwd", "notASerialPort", "/etc/passwd is a regular file, not a serial port or terminal"},
+      {"/proc/self/mem", "notASerialPort", "is a regular file"},
+      {fifo, "notASerialPort", "is a named pipe (FIFO)"},
+      {dir.string(), "notASerialPort", "is a directory"},
+      {"/dev/ttyUSB-shimmercal-missing", "noSuchDevice", "/dev/ttyUSB-shimmercal-missing does not exist"},
+      {"/dev/" + std::string(300, 'x'), "invalidUri", "ids are at most 256"},
+      {"../../etc/passwd", "invalidUri", "'../../etc/passwd' is a relative path"},
+  };
+  for (const auto& c : refused) {
+    const json e = error_of(call("devices.add", {{"uri", c.uri}}));
+    EXPECT_EQ(e["data"].value("code", ""), c.code) << c.uri << " -> " << e.dump();
+    EXPECT_NE(e.value("message", "").find(c.text), std::string::npos) << e.dump();
+    EXPECT_FALSE(e["data"].value("hint", "").empty()) << e.dump();
+  }
+  const json added = ok("devices.add", {{"uri", "/dev/null"}});
+  ASSERT_TRUE(added.contains("warnings")) << added.dump();
+  ASSERT_GE(added["warnings"].size(), 1u) << added.dump();
+  EXPECT_EQ(added["warnings"][0]["code"], "notASerialPort") << added.dump();
+  const json connect = error_of(call("device.connect", {{"device", added["id"]}}));
+  EXPECT_EQ(connect["data"]["code"], "notASerialPort") << connect.dump();
+  EXPECT_EQ(connect["data"].value("hint", "").find("tty://"), std::string::npos) << connect.dump();
+  EXPECT_TRUE(ok("devices.remove", {{"device", added["id"]}})["removed"].get<bool>());
+  std::filesystem::remove_all(dir);
 }
 
 TEST_F(Devices, BadRequestsGetNamedErrorsAndTheDaemonKeepsServing) {

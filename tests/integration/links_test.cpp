@@ -343,7 +343,7 @@ TEST(TtyLink, ForcedTtyOnANonTerminalIsRefused) {
   boost::asio::io_context io;
   const Error e = open_error(io, "tty:///dev/null");
   EXPECT_EQ(e.code, codes::kNotASerialPort);
-  EXPECT_EQ(e.message, "/dev/null is not a terminal device");
+  EXPECT_EQ(e.message, "/dev/null is not a serial port or terminal");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -362,7 +362,8 @@ TEST(ChooseLink, RegularFileIsNotASerialPort) {
   const Result<LinkKind> kind = choose_link(uri((dir.path() / "notes.txt").string()));
   ASSERT_FALSE(kind.ok());
   EXPECT_EQ(kind.error().code, codes::kNotASerialPort);
-  EXPECT_NE(kind.error().message.find("is not a device (it is a file)"), std::string::npos);
+  EXPECT_NE(kind.error().message.find("is not a device (it is a regular file)"), std::string::npos)
+      << kind.error().message;
 }
 
 TEST(ChooseLink, OtherCharacterDevicesAreSerial) {
@@ -392,11 +393,13 @@ TEST(SerialLink, MissingDeviceIsNoSuchDevice) {
   }
 }
 
-TEST(SerialLink, NonSerialCharacterDeviceIsRefusedByLibserialport) {
+// A character device that is no terminal is named as such, with no hint to force tty://.
+TEST(SerialLink, NonSerialCharacterDeviceIsRefusedBeforeLibserialport) {
   boost::asio::io_context io;
   const Error e = open_error(io, "/dev/null");
   EXPECT_EQ(e.code, codes::kNotASerialPort);
-  EXPECT_EQ(e.message.rfind("libserialport does not know /dev/null as a serial port", 0), 0u) << e.message;
+  EXPECT_EQ(e.message, "/dev/null is not a serial port or terminal");
+  EXPECT_EQ(e.hint.find("tty://"), std::string::npos) << e.hint;
 }
 
 // Opening a real port changes its line settings, so it is opt-in:

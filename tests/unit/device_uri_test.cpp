@@ -125,8 +125,10 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(
         BadCase{"", "is empty", "bt://00:06:66:42:24:18"},
         BadCase{"   ", "is empty", "tcp://127.0.0.1:5000"},
-        BadCase{"dev/ttyUSB0", "is not an absolute device path", "/dev/ttyUSB0"},
-        BadCase{"rfcomm0", "is not an absolute device path", "/dev/rfcomm0"},
+        BadCase{"dev/ttyUSB0", "is a relative path", "write /dev/ttyUSB0 if that is the device"},
+        BadCase{"rfcomm0", "is a relative path", "/dev/rfcomm0"},
+        // A relative path is named as given; the hint makes up no path from it.
+        BadCase{"../../etc/passwd", "'../../etc/passwd' is a relative path", "give the device's absolute path"},
         BadCase{"COM4", "Windows port name", "/dev/rfcomm0"},
         BadCase{"00:06:66:42:24:18", "is a Bluetooth address", "bt://00:06:66:42:24:18"},
         BadCase{"/dev/", "names a directory", "/dev/ttyUSB0"},

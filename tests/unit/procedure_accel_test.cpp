@@ -131,7 +131,8 @@ TEST(AccelSixFaceProcedure, WrongFaceIsRefusedNamingTheFaceThatIsUp) {
   ASSERT_TRUE(failed(end)) << describe(end);
   EXPECT_EQ(failed(end)->error.code, codes::kWrongFace);
   EXPECT_NE(failed(end)->error.message.find("x- is up, not x+"), std::string::npos) << failed(end)->error.message;
-  EXPECT_NE(failed(end)->error.hint.find("+x axis pointing up"), std::string::npos);
+  EXPECT_NE(failed(end)->error.hint.find("turn the device so that its +x axis points up"), std::string::npos)
+      << failed(end)->error.hint;
 
   // Another face of the same set: z+ up while y+ is asked for.
   s.place(Face::ZPlus);

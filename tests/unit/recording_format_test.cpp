@@ -7,6 +7,7 @@
 
 #include "core/calibration/solver.hpp"
 #include "core/formats/recording.hpp"
+#include "core/formats/parameter_units.hpp"
 #include "core/formats/solution_json.hpp"
 #include "core/sim/procedures.hpp"
 
@@ -207,7 +208,18 @@ TEST(SolutionJson, SolutionCarriesEverything) {
   auto params = parameters_from_json(j["parameters"]);
   ASSERT_TRUE(params.ok());
   EXPECT_EQ(*params, sol->parameters);
+  // The parameters name their units, as the ranges do.
+  EXPECT_EQ(j["parameter_units"]["offset"], "counts");
+  EXPECT_EQ(j["parameter_units"]["sensitivity"], "counts per deg/s");
   EXPECT_EQ(error_to_json(make_error("x", "y", "z")), (nlohmann::json{{"code", "x"}, {"message", "y"}, {"hint", "z"}}));
+}
+
+TEST(SolutionJson, ParameterUnitsFollowTheOutputUnit) {
+  EXPECT_EQ(parameter_units_json(SensorKind::WrAccel)["sensitivity"], "counts per m/s^2");
+  EXPECT_EQ(parameter_units_json(SensorKind::Mag)["sensitivity"], "counts per Ga");
+  EXPECT_EQ(parameter_units_json(SensorKind::Mag, "local")["sensitivity"],
+            "counts per local unit (the field's magnitude taken as 1)");
+  EXPECT_NE(parameter_units_json(SensorKind::Gyro)["alignment"].get<std::string>().find("unitless"), std::string::npos);
 }
 
 }  // namespace
