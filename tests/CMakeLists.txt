@@ -48,3 +48,7 @@ add_subdirectory(integration)
 if(SHIMMERCAL_FUZZ)
   add_subdirectory(fuzz)
 endif()
+
+# docs/examples run as written against the real shimmercald with an emulated device, so the
+# documentation cannot drift from the product (tests/examples/run_example.py).
+add_subdirectory(examples)
