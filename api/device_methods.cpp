@@ -606,8 +606,10 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
   table.add(MethodSpec{
       .name = "params.get",
       .summary = "Calibration parameters (one sensor or all) at a range (the current range when absent): app, device or defaults.",
-      .description = "One shape for every source: {device, source, sensors: [...]}, one entry per sensor of the "
-                     "device (or the one asked) with sensor, chip, range, parameters, units and origin. Source "
+      .description = "{device, source, sensors: [...]}: one entry per sensor of the device (or the one asked) with "
+                     "sensor, chip, range, parameters, units and origin, built the same way for every source. With "
+                     "a sensor and source device or defaults, the reply is that entry itself, with source stored, "
+                     "datasheetDefault or defaults (the form clients have read since the first version). Source "
                      "device: what the device holds (origin stored, or datasheet for the defaults it falls back "
                      "to; block_state, calibrated_at); a range not read is origin unknown with a note, or "
                      "parameterSourceUnavailable when that sensor was asked for. Source defaults: the chip's "
@@ -623,8 +625,8 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
           optional_field("range_code", range_code()),
           optional_field("source", Schema::string().one_of({"device", "defaults", "app"}), "device"),
       }),
-      .result = Schema::object({required_field("device", Schema::string()), required_field("source", Schema::string()),
-                                required_field("sensors", Schema::array(Schema::object({}).allow_other_fields()))}),
+      .result = Schema::object({}).allow_other_fields().describe(
+          "{device, source, sensors}; with a sensor and source device or defaults, that sensor's entry"),
       .errors = {"deviceNotFound", "notConnected", "sensorNotAvailable", "invalidRange", "parameterSourceUnavailable"},
       .handler =
           [svc, app](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
@@ -633,7 +635,14 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
             if (p["source"] != "app") {
               auto doc = device_parameters_document(*s, p["source"].get<std::string>(), p);
               if (!doc) return reply_error(respond, doc.error());
-              return respond.result(std::move(*doc));
+              if (!p.contains("sensor")) return respond.result(std::move(*doc));
+              // One sensor of device or defaults: its entry itself, with `source` as this form
+              // has always said it (stored, datasheetDefault, defaults); clients read it so.
+              json entry = std::move((*doc)["sensors"][0]);
+              entry["source"] = p["source"] == "defaults" ? "defaults"
+                                : entry["origin"] == "stored" ? "stored"
+                                                              : "datasheetDefault";
+              return respond.result(std::move(entry));
             }
             const AppParameterSource* a = app ? *app : nullptr;
             if (!a) {
