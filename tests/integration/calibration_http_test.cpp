@@ -148,9 +148,12 @@ TEST_F(CalibrationOverHttp, FaceStepCapturesWhicheverFaceIsUp) {
   start({"shimmer3-ls016"});
   const CalibrationScript s = script(0);
   ASSERT_EQ(s.ok("device.connect", json::object())["state"], "connected");
-  ASSERT_TRUE(s.ok("calibration.start", {{"sensor", "wrAccel"}}).is_object());
+  const json started = s.ok("calibration.start", {{"sensor", "wrAccel"}});
+  // Before the run's detector has seen a window, `still` says nothing, and judged says so.
+  EXPECT_FALSE(started["motion"]["judged"].get<bool>()) << started.dump().substr(0, 400);
 
   s.motion("wrAccel").move("pose 0 45 0 0");  // 45 deg between z+ and y-
+  EXPECT_TRUE(s.status("wrAccel")["motion"]["judged"].get<bool>());
   const json begun = s.ok("calibration.beginStep", {{"sensor", "wrAccel"}, {"step", "face"}, {"wait", false}});
   EXPECT_EQ(begun["step"], "face") << begun.dump();
   json st;
