@@ -5,6 +5,7 @@
 // its own subscriber; link faults injected through the emulator's control port; and the
 // errors of bad requests, with the daemon still serving after each test.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <atomic>
@@ -293,17 +294,34 @@ TEST_F(Devices, ConnectsEveryFlavourOverPtyAndTcpAndDecodesParameters) {
   ASSERT_NE(gyro, nullptr);
   EXPECT_EQ((*gyro)["source"], "stored");
   EXPECT_NEAR((*gyro)["parameters"]["sensitivity"][0].get<double>(), 65.5, 1e-9);
+  // Every sensor: {device, source, sensors: [...]}, as for source app; parameters with their
+  // units.
+  const json all = ok("params.get", {{"device", "sim-1"}});
+  EXPECT_EQ(all["source"], "device");
+  EXPECT_EQ(all["sensors"].size(), 4u) << all.dump();
+  // One sensor of device or defaults: that sensor's entry.
   const json p = ok("params.get", {{"device", "sim-1"}, {"sensor", "gyro"}});
+  json expected = all["sensors"][2];  // lnAccel, wrAccel, gyro, mag
+  expected["source"] = "stored";
+  EXPECT_EQ(p, expected) << p.dump();
   EXPECT_EQ(p["parameters"], (*gyro)["parameters"]);
   EXPECT_EQ(p["parameters"]["alignment"].size(), 3u);
+  EXPECT_EQ(p["units"]["sensitivity"], "counts per deg/s") << p.dump();
+  EXPECT_EQ(p["units"]["offset"], "counts");
   // BtStream starts blank: the datasheet defaults are in effect and say so.
-  EXPECT_EQ(ok("params.get", {{"device", "sim-2"}, {"sensor", "gyro"}})["source"], "datasheetDefault");
+  const json blank = ok("params.get", {{"device", "sim-2"}, {"sensor", "gyro"}});
+  EXPECT_EQ(blank["source"], "datasheetDefault");
+  EXPECT_EQ(blank["origin"], "datasheet");
   const json d = ok("params.get", {{"device", "sim-1"}, {"sensor", "lnAccel"}, {"source", "defaults"}});
   EXPECT_EQ(d["source"], "defaults");
   EXPECT_GT(d["parameters"]["sensitivity"][0].get<double>(), 0);
+  EXPECT_EQ(d["units"]["sensitivity"], "counts per m/s^2");
+  // "accel" is the low-noise accelerometer in every method.
+  EXPECT_EQ(ok("params.get", {{"device", "sim-1"}, {"sensor", "accel"}})["sensor"], "lnAccel");
   // Another range than the current one, from the dump.
   const json wr = ok("params.get", {{"device", "sim-1"}, {"sensor", "wrAccel"}, {"range", 16}});
   EXPECT_EQ(wr["range"]["full_scale"], 16);
+  EXPECT_EQ(wr["range"]["unit"], "g");
   const json re = ok("params.readFromDevice", {{"device", "sim-1"}});
   EXPECT_EQ(re["calibration"], s["sim-1"]["calibration"]);
 }
@@ -511,7 +529,44 @@ TEST_F(Devices, MissingAckNackAndWriteVerifyMismatchAreClearErrors) {
   EXPECT_EQ(w["stored"]["source"], "stored");
 }
 
+// devices.add checks what it can at once (the id rule, the path exists and is a character
+// device) and warns about the rest; whatever it registers can be read and removed.
+TEST_F(Devices, AddChecksWhatItCanAtOnceAndEveryAddedDeviceCanBeRemoved) {
+  const auto dir = make_temp_dir("add");
+  const std::string fifo = (dir / "fifo").string();
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const struct {
+    std::string uri, code, text;
+  } refused[] = {
+      {"/etc/passwd", "notASerialPort", "/etc/passwd is a regular file, not a serial port or terminal"},
+      {"/proc/self/mem", "notASerialPort", "is a regular file"},
+      {fifo, "notASerialPort", "is a named pipe (FIFO)"},
+      {dir.string(), "notASerialPort", "is a directory"},
+      {"/dev/ttyUSB-shimmercal-missing", "noSuchDevice", "/dev/ttyUSB-shimmercal-missing does not exist"},
+      {"/dev/" + std::string(300, 'x'), "invalidUri", "ids are at most 256"},
+      {"../../etc/passwd", "invalidUri", "'../../etc/passwd' is a relative path"},
+  };
+  for (const auto& c : refused) {
+    const json e = error_of(call("devices.add", {{"uri", c.uri}}));
+    EXPECT_EQ(e["data"].value("code", ""), c.code) << c.uri << " -> " << e.dump();
+    EXPECT_NE(e.value("message", "").find(c.text), std::string::npos) << e.dump();
+    EXPECT_FALSE(e["data"].value("hint", "").empty()) << e.dump();
+  }
+  const json added = ok("devices.add", {{"uri", "/dev/null"}});
+  ASSERT_TRUE(added.contains("warnings")) << added.dump();
+  ASSERT_GE(added["warnings"].size(), 1u) << added.dump();
+  EXPECT_EQ(added["warnings"][0]["code"], "notASerialPort") << added.dump();
+  const json connect = error_of(call("device.connect", {{"device", added["id"]}}));
+  EXPECT_EQ(connect["data"]["code"], "notASerialPort") << connect.dump();
+  EXPECT_EQ(connect["data"].value("hint", "").find("tty://"), std::string::npos) << connect.dump();
+  EXPECT_TRUE(ok("devices.remove", {{"device", added["id"]}})["removed"].get<bool>());
+  std::filesystem::remove_all(dir);
+}
+
 TEST_F(Devices, BadRequestsGetNamedErrorsAndTheDaemonKeepsServing) {
+  // sim-5 must be disconnected for the notConnected case; an earlier test of the suite may
+  // have connected it (the suite shares one daemon).
+  ok("device.disconnect", {{"device", "sim-5"}});
   struct Case {
     std::string method;
     json params;
