@@ -330,6 +330,31 @@ class Dial {
 
 // ---- The procedure
 
+// Between steps, the run's stillness as the daemon judges it (calibration.status motion),
+// polled every 1.5 s while the page is visible (no event says when it changes). Returns stop().
+export function pollRunStillness(ctx, { isIdle, runId, onStill }) {
+  let timer = null;
+  let stopped = false;
+  async function poll() {
+    timer = null;
+    if (stopped) return;
+    if (ctx.run() && isIdle() && document.visibilityState === 'visible') {
+      try {
+        const s = await ctx.app.rpc.call('calibration.status', { device: ctx.device, sensor: ctx.sensor });
+        if (!stopped && isIdle() && s.run === runId()) onStill(s.motion ? s.motion.still : null);
+      } catch {
+        /* the run went away: the next update says so */
+      }
+    }
+    if (!stopped) timer = setTimeout(poll, 1500);
+  }
+  timer = setTimeout(poll, 500);
+  return () => {
+    stopped = true;
+    clearTimeout(timer);
+  };
+}
+
 export function mount(root, ctx) {
   const { app, device, sensor } = ctx;
   let runId = null;
@@ -686,25 +711,14 @@ export function mount(root, ctx) {
   }
 
   // Between steps the stillness indicator follows calibration.status (motion), polled gently.
-  let pollTimer = null;
-  async function poll() {
-    pollTimer = null;
-    if (disposed) return;
-    const run = ctx.run();
-    if (run && !active && document.visibilityState === 'visible') {
-      try {
-        const s = await app.rpc.call('calibration.status', { device, sensor });
-        if (!disposed && !active && s.run === runId) {
-          motionStill = s.motion ? s.motion.still : null;
-          nowStill.set(motionStill);
-        }
-      } catch {
-        /* the run went away: the next update says so */
-      }
-    }
-    if (!disposed) pollTimer = setTimeout(poll, 1500);
-  }
-  pollTimer = setTimeout(poll, 500);
+  const stopPoll = pollRunStillness(ctx, {
+    isIdle: () => !disposed && !active,
+    runId: () => runId,
+    onStill: (still) => {
+      motionStill = still;
+      nowStill.set(still);
+    },
+  });
 
   select(selected);
   renderNav();
@@ -718,7 +732,7 @@ export function mount(root, ctx) {
     onRunEvent,
     unmount() {
       disposed = true;
-      clearTimeout(pollTimer);
+      stopPoll();
     },
   };
 }

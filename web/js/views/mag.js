@@ -21,7 +21,7 @@ import { h, replace, text } from '../dom.js';
 import { num } from '../format.js';
 import { Outcome, runAction, figure } from '../components.js';
 import * as streams from '../streams.js';
-import { stillIndicator, progressLine, stepSummary, stepError, FIGURE_LABEL } from './gyro.js';
+import { stillIndicator, progressLine, stepSummary, stepError, FIGURE_LABEL, pollRunStillness } from './gyro.js';
 
 // SphereCoverage (core/calibration/coverage.hpp).
 const BANDS = 10;
@@ -1253,24 +1253,14 @@ export function mount(root, ctx) {
     renderNav();
   }
 
-  let pollTimer = null;
-  async function poll() {
-    pollTimer = null;
-    if (disposed) return;
-    if (ctx.run() && !active && document.visibilityState === 'visible') {
-      try {
-        const s = await app.rpc.call('calibration.status', { device, sensor });
-        if (!disposed && !active && s.run === runId) {
-          motionStill = s.motion ? s.motion.still : null;
-          nowStill.set(motionStill);
-        }
-      } catch {
-        /* the run went away: the next update says so */
-      }
-    }
-    if (!disposed) pollTimer = setTimeout(poll, 1500);
-  }
-  pollTimer = setTimeout(poll, 500);
+  const stopPoll = pollRunStillness(ctx, {
+    isIdle: () => !disposed && !active,
+    runId: () => runId,
+    onStill: (still) => {
+      motionStill = still;
+      nowStill.set(still);
+    },
+  });
 
   select(selected);
   showTarget();
@@ -1290,7 +1280,7 @@ export function mount(root, ctx) {
     onRunEvent,
     unmount() {
       disposed = true;
-      clearTimeout(pollTimer);
+      stopPoll();
       sub?.close();
       view.dispose();
     },
