@@ -672,6 +672,21 @@ const ParameterSet* ParameterFile::find(sensors::SensorKind sensor, uint8_t rang
   return nullptr;
 }
 
+ParameterSet parameter_set_from_solution(const calibration::Solution& solution, const sensors::RangeSpec& range,
+                                         std::string solved_at, std::optional<int64_t> history_id) {
+  ParameterSet set;
+  set.sensor = solution.sensor;
+  set.full_scale = range.full_scale;
+  set.range_code = range.code;
+  set.parameters = solution.parameters;
+  set.output_unit = solution.output_unit;
+  set.provenance.method = std::string(calibration::method_name(solution.method));
+  set.provenance.solved_at = std::move(solved_at);
+  set.provenance.history_id = history_id;
+  for (const QualityFigure& q : solution.quality) set.provenance.quality.push_back({q.name, q.value, q.unit, {}});
+  return set;
+}
+
 std::string format_parameter_number(double v) {
   char buf[64];
   const auto r = std::to_chars(buf, buf + sizeof buf, v);  // shortest round trip, C locale

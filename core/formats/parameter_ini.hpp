@@ -73,6 +73,11 @@ struct ParameterSet {
   ParameterSetLines lines;
 };
 
+// A set from a solved run for one range of a chip: the solution's parameters, output unit,
+// method and quality figures, with when it was solved and its history id when known.
+ParameterSet parameter_set_from_solution(const calibration::Solution& solution, const sensors::RangeSpec& range,
+                                         std::string solved_at = {}, std::optional<int64_t> history_id = {});
+
 struct ParameterFile {
   ParameterFileDevice device;
   std::vector<ParameterSet> sets;  // in file order

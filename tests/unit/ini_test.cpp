@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "core/calibration/solution.hpp"
 #include "core/formats/parameter_ini.hpp"
 #include "core/sensors/sensors.hpp"
 
@@ -514,6 +515,29 @@ TEST(IniLocale, AnInstalledCommaDecimalLocaleChangesNothing) {
   const ParameterFile g = read_ok(kFile);
   EXPECT_EQ(g.sets[1].parameters.sensitivity, Vec3(65.5, 65.5, 65.5));
   EXPECT_NE(write_parameter_file(g).find("sensitivity = 65.5 65.5 65.5"), std::string::npos);
+}
+
+TEST(IniFile, ASolvedRunBecomesASetThatRoundTrips) {
+  calibration::Solution s;
+  s.sensor = SensorKind::Mag;
+  s.method = calibration::Method::Best;
+  s.parameters.offset = Vec3(-112.25, 87.5, 301.125);
+  s.parameters.sensitivity = Vec3(331.5, 327.0, 340.5) / 3.0;
+  s.output_unit = "local";
+  s.add_figure("norm_error_rms_pct", 1.0 / 3.0, "%", "RMS of |m| - 1");
+  s.add_figure("samples_overflowed", 0, "", "samples left out");
+  const auto* sc = sensors::find_sensor_chip(SensorKind::Mag, Chip::LSM303DLHC);
+  ParameterFile f;
+  f.device.hardware = Hardware::Shimmer3;
+  f.device.chips = old_imu();
+  f.sets.push_back(parameter_set_from_solution(s, *sc->find_code(3), "2026-03-01T12:34:56.789Z", 17));
+  EXPECT_EQ(f.sets[0].full_scale, 2.5);
+  EXPECT_EQ(f.sets[0].provenance.method, "best");
+  const std::string text = write_parameter_file(f);
+  EXPECT_NE(text.find("[mag ±2.5 Ga]\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("quality.norm_error_rms_pct = 0.3333333333333333 %\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("quality.samples_overflowed = 0\n"), std::string::npos) << text;
+  expect_same_file(f, read_ok(text));
 }
 
 TEST(IniDefaults, EveryDefaultFileParsesBackToTheChipTables) {
