@@ -50,7 +50,9 @@ test('configuration is enabled only while connected; a range change is applied a
 });
 
 test('the keyboard reaches and operates the controls, with a visible focus', async () => {
-  await daemon.rpc('device.connect', { device: 'sim-1' });
+  // The page of the test before held sim-1; its lease ends once the daemon has seen that
+  // page's socket close, a moment after the page went.
+  await until(async () => (await daemon.rpcOnce('device.connect', { device: 'sim-1' })).result, { what: 'sim-1 free to connect' });
   const page = await openPage(browser, `${daemon.url}#/lab`);
   await page.locator('article[data-device="sim-1"]').waitFor();
   // Tab through the page until the first card's Disconnect/Connect button has the focus.
