@@ -4,22 +4,17 @@
 //
 // - long tasks: PerformanceObserver('longtask') (every main-thread task over 50 ms); none may
 //   last over 100 ms;
-// - main-thread busy time, by an idle probe in the page: timers set to expire at random
-//   moments (4 to 20 ms apart, all drawn and set before the measurement, so when one expires
-//   does not depend on what the page is doing then) report how late they ran. A timer that
-//   finds the main thread busy runs when the task in the way ends, so the share of probes
-//   more than 2 ms late estimates the share of time the thread was busy (random arrivals see
-//   time averages): about 1600 probes in 20 s, so within about ±1.5 %. It errs on the busy
-//   side: a thread the operating system keeps waiting for a CPU, or wakes late, counts as
-//   busy. On a machine where other work keeps the CPUs saturated that error is most of the
-//   figure (an idle page there reads 70 % busy), so the probe is asserted (under 35 %) when
-//   the machine is not saturated (Linux CPU pressure "some" under 20 % over the last 10 s,
-//   waited for up to a minute); when it stays saturated the main thread's CPU time
-//   (below) is asserted instead, and the test says which;
-// - the renderer's own account of the main thread, from the DevTools protocol
-//   (Performance.getMetrics): ThreadTime, its CPU time (which other work on the machine
-//   hardly changes), asserted under 35 % in every case, and TaskDuration, the wall time of
-//   its tasks, printed with the load average and the CPU pressure.
+// - main-thread busy time: the renderer's own account of its main thread, from the DevTools
+//   protocol (Performance.getMetrics): TaskDuration, the wall time of its tasks, asserted
+//   under 35 % when the machine is not saturated (Linux CPU pressure "some" under 20 % over
+//   the last 10 s, waited for up to a minute), since other work on the machine stretches
+//   every task; and ThreadTime, its CPU time (which other work hardly changes), asserted
+//   under 35 % in every case;
+// - an idle probe in the page, printed only: timers set to expire at random moments report
+//   how late they ran. It was meant as a second busy-time figure, but in headless Chromium
+//   it reads 70-80 % even for an idle page on a machine that is not saturated (its timers are
+//   woken late whatever the page does), so it measures the browser's timer wake-ups, not the
+//   page.
 // Figures and the command go into docs/performance.md ("Dashboard responsiveness").
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
@@ -177,9 +172,9 @@ test(`the Data view stays responsive with ${DEVICES} devices streaming at ${RATE
   assert.ok(cpuPct < 35, `the main thread's CPU time is ${cpuPct.toFixed(1)} % of the wall time (limit 35 %)`);
   const saturated = Math.max(pressureBefore.value, figures.cpu_pressure[pressureBefore.kind][1]) > QUIET_PRESSURE;
   if (saturated) {
-    console.log(`the machine stayed saturated by other work ${contention}: the probe's ${busyPct.toFixed(1)} % is not asserted, the main thread's CPU time (${cpuPct.toFixed(1)} %) is`);
+    console.log(`the machine stayed saturated by other work ${contention}: the main thread's task time (${taskPct.toFixed(1)} %) is not asserted, its CPU time (${cpuPct.toFixed(1)} %) is`);
   } else {
-    assert.ok(busyPct < 35, `main thread busy ${busyPct.toFixed(1)} % of the time (limit 35 %) ${contention}`);
+    assert.ok(taskPct < 35, `main thread busy (task time) ${taskPct.toFixed(1)} % of the time (limit 35 %) ${contention}`);
   }
   // The page kept up with the stream it plots (102.4 Hz): a page that dropped batches, or a
   // view that stopped drawing, would make the figures above meaningless.
