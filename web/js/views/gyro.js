@@ -332,6 +332,33 @@ class Dial {
 
 // Between steps, the run's stillness as the daemon judges it (calibration.status motion),
 // polled every 1.5 s while the page is visible (no event says when it changes). Returns stop().
+// The outcome events every procedure view treats alike (a step completed or failed, the run
+// aborted). `view`: {steps, completed(step, summary), failed(step, error), app, outcome,
+// activeStep(), afterAbort()}. Returns false for other events.
+export function stepOutcomeEvent(e, view) {
+  switch (e.type) {
+    case 'stepCompleted':
+      if (!view.steps[e.step]) return true;
+      view.completed(e.step, e.summary);
+      view.app.announce(`${view.steps[e.step].title} done: ${e.summary?.message || ''}`);
+      return true;
+    case 'stepFailed':
+      if (!view.steps[e.step]) return true;
+      view.failed(e.step, e.error);
+      view.app.announce(`${view.steps[e.step].title} failed: ${e.error?.message || ''}`);
+      return true;
+    case 'runAborted': {
+      const active = view.activeStep();
+      if (active) view.failed(active, e.error || { code: 'runAborted', message: 'the run was aborted' });
+      if (e.error) view.outcome.error({ errorName: e.error.code, message: e.error.message, hint: e.error.hint });
+      view.afterAbort();
+      return true;
+    }
+    default:
+      return false;
+  }
+}
+
 export function pollRunStillness(ctx, { isIdle, runId, onStill }) {
   let timer = null;
   let stopped = false;
@@ -623,6 +650,14 @@ export function mount(root, ctx) {
     if (p.stillFor) text(p.stillFor, typeof live.still_s === 'number' ? `${live.still_s.toFixed(1)} s of 5 s` : e.still ? 'starting…' : 'waiting for stillness');
   }
 
+  const outcomeView = {
+    steps: STEPS, completed, failed, app, outcome: ctx.outcome,
+    activeStep: () => active,
+    afterAbort: () => {
+      active = null;
+      refreshButtons();
+    },
+  };
   function onRunEvent(e) {
     if (disposed || (runId && e.run && e.run !== runId && e.type !== 'runStarted')) return;
     switch (e.type) {
@@ -640,23 +675,8 @@ export function mount(root, ctx) {
       case 'stepProgress':
         progress(e);
         break;
-      case 'stepCompleted':
-        if (!STEPS[e.step]) return;
-        completed(e.step, e.summary);
-        app.announce(`${STEPS[e.step].title} done: ${e.summary?.message || ''}`);
-        break;
-      case 'stepFailed':
-        if (!STEPS[e.step]) return;
-        failed(e.step, e.error);
-        app.announce(`${STEPS[e.step].title} failed: ${e.error?.message || ''}`);
-        break;
-      case 'runAborted':
-        if (active) failed(active, e.error || { code: 'runAborted', message: 'the run was aborted' });
-        active = null;
-        if (e.error) ctx.outcome.error({ errorName: e.error.code, message: e.error.message, hint: e.error.hint });
-        refreshButtons();
-        break;
       default:
+        stepOutcomeEvent(e, outcomeView);
         break;
     }
   }

@@ -21,7 +21,7 @@ import { h, replace, text } from '../dom.js';
 import { num } from '../format.js';
 import { Outcome, runAction, figure } from '../components.js';
 import * as streams from '../streams.js';
-import { stillIndicator, progressLine, stepSummary, stepError, FIGURE_LABEL, pollRunStillness } from './gyro.js';
+import { stillIndicator, progressLine, stepSummary, stepError, FIGURE_LABEL, pollRunStillness, stepOutcomeEvent } from './gyro.js';
 
 // SphereCoverage (core/calibration/coverage.hpp).
 const BANDS = 10;
@@ -1172,6 +1172,14 @@ export function mount(root, ctx) {
     renderResult();
   }
 
+  const outcomeView = {
+    steps: STEPS, completed, failed, app, outcome: ctx.outcome,
+    activeStep: () => active,
+    afterAbort: () => {
+      active = null;
+      renderNav();
+    },
+  };
   function onRunEvent(e) {
     if (disposed || (runId && e.run && e.run !== runId && e.type !== 'runStarted')) return;
     switch (e.type) {
@@ -1201,23 +1209,11 @@ export function mount(root, ctx) {
         }
         break;
       case 'stepCompleted':
-        if (!STEPS[e.step]) return;
         if (e.step === 'pose') poseCount.n++;
-        completed(e.step, e.summary);
-        app.announce(`${STEPS[e.step].title} done: ${e.summary?.message || ''}`);
-        break;
-      case 'stepFailed':
-        if (!STEPS[e.step]) return;
-        failed(e.step, e.error);
-        app.announce(`${STEPS[e.step].title} failed: ${e.error?.message || ''}`);
-        break;
-      case 'runAborted':
-        if (active) failed(active, e.error || { code: 'runAborted', message: 'the run was aborted' });
-        active = null;
-        if (e.error) ctx.outcome.error({ errorName: e.error.code, message: e.error.message, hint: e.error.hint });
-        renderNav();
+        stepOutcomeEvent(e, outcomeView);
         break;
       default:
+        stepOutcomeEvent(e, outcomeView);
         break;
     }
   }
