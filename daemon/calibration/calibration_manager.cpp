@@ -202,6 +202,18 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
     if (!result && taken) devices.give_back(device, taken);
     return result;
   }
+  // Runs `body` with the run of (device, sensor), holding the device for `caller`; a lease
+  // this call took is given back when the call fails.
+  template <class Body>
+  Result<json> with_held_run(const std::string& device, SensorKind sensor, const api::Caller& caller, Body body) {
+    const auto taken = take(device, caller);
+    if (!taken) return taken.error();
+    return keep_lease_on_success(device, *taken, [&]() -> Result<json> {
+      auto run = find(device, sensor);
+      if (!run) return run_not_found(device, sensor);
+      return body(run);
+    }());
+  }
   Reply keep_lease_on_success(const std::string& device, uint64_t taken, Reply done) {
     if (!taken) return done;
     return [weak = weak_from_this(), device, taken, done = std::move(done)](Result<json> r) {
@@ -722,11 +734,7 @@ void CalibrationManager::begin_step(const std::string& device, SensorKind sensor
 Result<json> CalibrationManager::end_step(const std::string& device, SensorKind sensor, const std::string& step,
                                           const api::Caller& caller) {
   auto& s = *state_;
-  const auto taken = s.take(device, caller);
-  if (!taken) return taken.error();
-  return s.keep_lease_on_success(device, *taken, [&]() -> Result<json> {
-    auto run = s.find(device, sensor);
-    if (!run) return run_not_found(device, sensor);
+  return s.with_held_run(device, sensor, caller, [&](const std::shared_ptr<Run>& run) -> Result<json> {
     Actions out;
     Result<json> result = make_error(calibration::codes::kStepOutOfOrder, fmt::format("step {} did not end", step));
     {
@@ -745,7 +753,7 @@ Result<json> CalibrationManager::end_step(const std::string& device, SensorKind 
     }
     s.finish(run, out);
     return result;
-  }());
+  });
 }
 
 Result<json> CalibrationManager::status(const std::string& device, SensorKind sensor) const {
@@ -761,11 +769,7 @@ Result<json> CalibrationManager::status(const std::string& device, SensorKind se
 Result<json> CalibrationManager::solve(const std::string& device, SensorKind sensor, calibration::Method method,
                                        const api::Caller& caller) {
   auto& s = *state_;
-  const auto taken = s.take(device, caller);
-  if (!taken) return taken.error();
-  return s.keep_lease_on_success(device, *taken, [&]() -> Result<json> {
-    auto run = s.find(device, sensor);
-    if (!run) return run_not_found(device, sensor);
+  return s.with_held_run(device, sensor, caller, [&](const std::shared_ptr<Run>& run) -> Result<json> {
     auto snap = s.devices.get(device);
     if (!snap) return snap.error();
 
@@ -864,16 +868,12 @@ Result<json> CalibrationManager::solve(const std::string& device, SensorKind sen
     if (history_id) result["history_id"] = *history_id;
     if (history_problem) result["history_error"] = formats::error_to_json(*history_problem);
     return result;
-  }());
+  });
 }
 
 Result<json> CalibrationManager::abort(const std::string& device, SensorKind sensor, const api::Caller& caller) {
   auto& s = *state_;
-  const auto taken = s.take(device, caller);
-  if (!taken) return taken.error();
-  return s.keep_lease_on_success(device, *taken, [&]() -> Result<json> {
-    auto run = s.find(device, sensor);
-    if (!run) return run_not_found(device, sensor);
+  return s.with_held_run(device, sensor, caller, [&](const std::shared_ptr<Run>& run) -> Result<json> {
     Actions out;
     json result;
     {
@@ -887,7 +887,7 @@ Result<json> CalibrationManager::abort(const std::string& device, SensorKind sen
     }
     s.finish(run, out);
     return result;
-  }());
+  });
 }
 
 std::vector<AppParameters> CalibrationManager::app_parameters(const std::string& device) const {
