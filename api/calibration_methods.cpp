@@ -82,6 +82,37 @@ bool same_on_device(const calibration::CalibrationParameters& app, const calibra
   return stored && *stored == device;  // values the device cannot hold differ
 }
 
+}  // namespace
+
+std::optional<AppParameterView> app_parameter_view(const DeviceSnapshot& snap, const std::vector<AppParameters>& app,
+                                                   SensorKind sensor, uint8_t code) {
+  const auto* chip = chip_of(snap, sensor);
+  const auto* spec = chip ? chip->find_code(code) : nullptr;
+  if (!spec) return std::nullopt;
+  AppParameterView v;
+  v.on_device = stored(snap, sensor, code);
+  for (const auto& a : app)
+    if (a.sensor == sensor && a.range_code == code) v.in_app = &a;
+  if (v.in_app) {
+    v.parameters = v.in_app->parameters;
+    v.origin = v.in_app->origin;
+    v.output_unit = v.in_app->output_unit;
+    // The device holds whole counts and hundredths, so the app values are compared at that
+    // resolution: after a successful write they are the same.
+    v.differs_from_device = !v.on_device || !same_on_device(v.in_app->parameters, v.on_device->parameters, sensor,
+                                                            snap.description->hardware);
+  } else if (v.on_device) {
+    v.parameters = v.on_device->parameters;
+    v.origin = "device";
+  } else {
+    v.parameters = spec->defaults;
+    v.origin = "datasheet";
+  }
+  return v;
+}
+
+namespace {
+
 // params.get: one entry per sensor of the device (or the one asked for) at the asked or
 // current range.
 Result<json> parameters_document(const DeviceSnapshot& snap, const std::vector<AppParameters>& app,
@@ -118,38 +149,26 @@ Result<json> parameters_document(const DeviceSnapshot& snap, const std::vector<A
                                     sensors::chip_name(chip->chip)),
                         fmt::format("set the range with device.configure; the chip has {}", chip->allowed_ranges()));
     }
-    const auto* on_device = stored(snap, sensor, code);
-    const AppParameters* in_app = nullptr;
-    for (const auto& a : app)
-      if (a.sensor == sensor && a.range_code == code) in_app = &a;
+    const auto view = *app_parameter_view(snap, app, sensor, code);
     json e = {{"sensor", sensors::sensor_api_name(sensor)},
               {"chip", sensors::chip_name(chip->chip)},
-              {"range", range_json(chip, code)}};
-    std::string output_unit;  // the app's may be a magnetometer's local unit
-    {
-      // The application column starts with what the device holds (the manual's behaviour).
-      if (in_app) {
-        e["parameters"] = formats::parameters_to_json(in_app->parameters);
-        e["origin"] = in_app->origin;
-        e["output_unit"] = in_app->output_unit;
-        output_unit = in_app->output_unit;
-        e["set_at"] = in_app->set_at;
-        if (!in_app->run.empty()) e["run"] = in_app->run;
-        if (in_app->history_id) e["history_id"] = *in_app->history_id;
-      } else if (on_device) {
-        e["parameters"] = formats::parameters_to_json(on_device->parameters);
-        e["origin"] = "device";
-      } else {
-        e["parameters"] = formats::parameters_to_json(chip->find_code(code)->defaults);
-        e["origin"] = "datasheet";
-      }
-      // The manual's blue display: app and device differ (unknown device values differ). The
-      // device holds whole counts and hundredths, so the app values are compared at that
-      // resolution: after a successful write they are the same.
-      e["differs_from_device"] =
-          in_app && (!on_device || !same_on_device(in_app->parameters, on_device->parameters, sensor,
-                                                   snap.description->hardware));
+              {"range", range_json(chip, code)},
+              {"parameters", formats::parameters_to_json(view.parameters)},
+              {"origin", view.origin}};
+    const std::string& output_unit = view.output_unit;  // the app's may be a magnetometer's local unit
+    if (const AppParameters* in_app = view.in_app) {
+      e["output_unit"] = in_app->output_unit;
+      e["set_at"] = in_app->set_at;
+      if (!in_app->run.empty()) e["run"] = in_app->run;
+      if (in_app->history_id) e["history_id"] = *in_app->history_id;
+      if (!in_app->method.empty()) e["method"] = in_app->method;
+      if (!in_app->solved_at.empty()) e["solved_at"] = in_app->solved_at;
     }
+    // The manual's blue display: app and device differ (unknown device values differ).
+    e["differs_from_device"] = view.differs_from_device;
+    // Stored values shown in the application column carry the device's plausibility check.
+    e["warnings"] = !view.in_app && view.on_device ? stored_parameter_warnings(*view.on_device, chip->chip)
+                                                    : json::array();
     if (e["parameters"].is_object()) e["units"] = formats::parameter_units_json(sensor, output_unit);
     entries.push_back(std::move(e));
   }

@@ -21,4 +21,22 @@ void register_parameter_methods(MethodTable& table, DeviceService& devices, Cali
 // The "app" source of params.get and the app-parameter form of params.writeToDevice.
 std::unique_ptr<AppParameterSource> make_app_parameter_source(DeviceService& devices, CalibrationService& calibration);
 
+// What the application column holds for one (sensor, range), as params.get source app shows
+// it: the app's set when it has one, else the device's stored values, else the chip's
+// datasheet values (the manual's application column starts with what the device holds).
+// The pointers point into the arguments.
+struct AppParameterView {
+  calibration::CalibrationParameters parameters;
+  std::string origin;       // the app set's origin, "device" or "datasheet"
+  std::string output_unit;  // empty: the sensor's natural unit
+  const AppParameters* in_app = nullptr;
+  const protocol::StoredCalibration* on_device = nullptr;
+  // App values that differ from the device's at the device's resolution (whole counts,
+  // hundredths); false without app values.
+  bool differs_from_device = false;
+};
+// nullopt when the device's hardware is not known yet or the chip has no such range.
+std::optional<AppParameterView> app_parameter_view(const DeviceSnapshot& snapshot, const std::vector<AppParameters>& app,
+                                                   SensorKind sensor, uint8_t range_code);
+
 }  // namespace shimmercal::api

@@ -42,11 +42,18 @@ struct AppParameters {
   uint8_t range_code = 0;
   double full_scale = 0;  // natural units (g, deg/s, Ga)
   calibration::CalibrationParameters parameters;
-  std::string origin;       // "shimmer" or "best" (a solved run), "manual" (params.set)
+  // "shimmer" or "best" (a solved run), "manual" (params.set), "file" (params.importIni)
+  std::string origin;
   std::string output_unit;  // of the calibrated output: "m/s^2", "deg/s", "Ga", "local"
   std::string set_at;       // ISO 8601 UTC
   std::string run;          // the run that produced them (empty for manual entry)
   std::optional<int64_t> history_id;
+  // Provenance, kept through parameter files (each may be empty): how they were made
+  // ("shimmer", "best", "datasheet", a file's free text), when they were solved (ISO 8601
+  // UTC) and the solution's quality figures.
+  std::string method;
+  std::string solved_at;
+  std::vector<calibration::QualityFigure> quality;
 };
 
 class CalibrationService {
@@ -79,6 +86,15 @@ class CalibrationService {
                                                    const std::optional<RangeRequest>& range,
                                                    const calibration::CalibrationParameters& parameters,
                                                    const Caller& caller) = 0;
+  // params.importIni: several sets in one step (the sets of a parameter file, range codes of
+  // the device's chips). Every set is checked against the device's chips and ranges and its
+  // parameters validated before anything changes; then each becomes the app parameters of
+  // its (sensor, range) with origin "file" and set_at now, keeping its provenance (method,
+  // solved_at, history_id, quality), and is persisted like any other. Takes the lease like
+  // set_app_parameters (kept only on success). Never writes the device.
+  virtual Result<std::vector<AppParameters>> import_app_parameters(const std::string& device,
+                                                                   std::vector<AppParameters> sets,
+                                                                   const Caller& caller) = 0;
 };
 
 }  // namespace shimmercal::api

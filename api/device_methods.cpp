@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "core/formats/parameter_units.hpp"
+#include "core/sensors/plausibility.hpp"
 #include "core/sensors/sensor_names.hpp"
 #include "core/util/iso_time.hpp"
 
@@ -75,13 +76,7 @@ json stored_json(const protocol::StoredCalibration& c, std::optional<sensors::Ch
             {"units", formats::parameter_units_json(c.sensor)},
             {"source", protocol::parameter_source_name(c.source)},
             {"block_state", protocol::block_state_name(c.block_state)}};
-  if (c.calibrated_at_ticks != 0) {
-    // 32768 Hz ticks since the Unix epoch.
-    const auto t = std::chrono::system_clock::time_point(
-        std::chrono::duration_cast<std::chrono::system_clock::duration>(
-            std::chrono::duration<double>(double(c.calibrated_at_ticks) / 32768.0)));
-    j["calibrated_at"] = iso8601_utc(t);
-  }
+  if (c.calibrated_at_ticks != 0) j["calibrated_at"] = stored_calibrated_at(c);
   return j;
 }
 
@@ -292,12 +287,30 @@ Result<json> device_parameters_document(const DeviceSnapshot& s, const std::stri
         e = stored_json(*it, chip);  // with block_state and calibrated_at
         e["origin"] = it->source == protocol::ParameterSource::Stored ? "stored" : "datasheet";
         e.erase("source");
+        e["warnings"] = stored_parameter_warnings(*it, *chip);
       }
     }
     e["chip"] = sensors::chip_name(*chip);
     entries.push_back(std::move(e));
   }
   return json{{"device", s.record.id}, {"source", source}, {"sensors", std::move(entries)}};
+}
+
+std::string stored_calibrated_at(const protocol::StoredCalibration& c) {
+  if (c.calibrated_at_ticks == 0) return {};
+  // 32768 Hz ticks since the Unix epoch.
+  const auto t = std::chrono::system_clock::time_point(std::chrono::duration_cast<std::chrono::system_clock::duration>(
+      std::chrono::duration<double>(double(c.calibrated_at_ticks) / 32768.0)));
+  return iso8601_utc(t);
+}
+
+json stored_parameter_warnings(const protocol::StoredCalibration& c, sensors::Chip chip) {
+  json out = json::array();
+  // Only values the device holds are checked: its datasheet fallbacks are plausible by definition.
+  if (c.source != protocol::ParameterSource::Stored) return out;
+  if (const auto w = sensors::check_stored_plausibility(c.sensor, chip, c.range_code, c.parameters))
+    out.push_back({{"code", w->code}, {"message", w->message}, {"hint", w->hint}});
+  return out;
 }
 
 Schema device_id_schema() {
@@ -622,9 +635,14 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
                      "datasheetDefault or defaults (the form clients have read since the first version). Source "
                      "device: what the device holds (origin stored, or datasheet for the defaults it falls back "
                      "to; block_state, calibrated_at); a range not read is origin unknown with a note, or "
-                     "parameterSourceUnavailable when that sensor was asked for. Source defaults: the chip's "
+                     "parameterSourceUnavailable when that sensor was asked for. Stored entries carry warnings "
+                     "[{code, message, hint}]: implausibleStoredParameters when a stored sensitivity is more than "
+                     "1.5 times off the chip's datasheet value for that range (another range's number in this "
+                     "range's slot; magnetometers down to 0.15 times, for counts per local field unit), so it is "
+                     "never taken for a calibration. Source defaults: the chip's "
                      "datasheet values. Source app (what the application holds: a solved run, manual entry, "
-                     "else the device's values) also differs_from_device, compared at the device's resolution "
+                     "else the device's values, with the device's warnings) also differs_from_device, compared at "
+                     "the device's resolution "
                      "(whole counts; alignment and gyroscope sensitivity in hundredths), so values written with "
                      "params.writeToDevice read as the same: the manual's blue display. Units as in the manual: "
                      "offset counts, sensitivity counts per m/s^2, deg/s or Ga, alignment 3x3.",

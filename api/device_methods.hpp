@@ -49,6 +49,12 @@ Schema sensor_schema(std::string description);
 Caller caller_of(const std::shared_ptr<ClientSession>& client);
 
 nlohmann::json parameters_json(const calibration::CalibrationParameters& p);
+// The plausibility warnings of a set the device holds (sensors::check_stored_plausibility),
+// [{code, message, hint}], empty when plausible or when it is the firmware's datasheet fallback.
+nlohmann::json stored_parameter_warnings(const protocol::StoredCalibration& stored, sensors::Chip chip);
+// When the device's calibration of a range was written (its dump timestamp), ISO 8601 UTC;
+// empty when unknown.
+std::string stored_calibrated_at(const protocol::StoredCalibration& stored);
 nlohmann::json snapshot_json(const DeviceSnapshot& s);
 // The payload of an `event` notification (without time, which the hub adds).
 nlohmann::json device_event_json(const DeviceEvent& e);

@@ -9,7 +9,8 @@ namespace {
 // Ranges by area, so a number alone says where to look:
 //   -32000..-32009 server and transport      -32010..-32029 devices, links, protocol
 //   -32030..-32049 calibration procedures    -32050..-32069 solvers
-//   -32070..-32073 parameters and files      -32074..-32079 history
+//   -32066..-32069 parameter files           (the top of the solvers' range, which they never used)
+//   -32070..-32073 parameters                -32074..-32079 history
 //   -32080..-32099 devices (continued: responses, registry, links)
 constexpr std::array kCodes = {
     ErrorCodeInfo{"parseError", rpc_code::kParseError, "the message is not valid JSON"},
@@ -86,6 +87,16 @@ constexpr std::array kCodes = {
     ErrorCodeInfo{"methodUnavailable", -32061, "the method cannot solve this sensor or run"},
     ErrorCodeInfo{"unsupportedSensor", -32062, "no procedure for that sensor on this hardware"},
 
+    ErrorCodeInfo{"invalidParameterFile", -32066,
+                  "the parameter file is malformed or implausible (data.line and data.key say where); nothing was "
+                  "loaded: correct the line named"},
+    ErrorCodeInfo{"hardwareMismatch", -32067,
+                  "the parameter file is for other hardware or chips (data.file, data.device); nothing was loaded: "
+                  "pass override_hardware to load it anyway"},
+    ErrorCodeInfo{"parameterFolderUnavailable", -32068,
+                  "the daemon has no state directory, or its parameters/ folder cannot be read or written: start "
+                  "it with --state-dir, or send the text instead of a path"},
+
     ErrorCodeInfo{"invalidParameters", -32070, "the calibration parameters are unusable"},
     ErrorCodeInfo{"parameterOutOfRange", -32071, "a parameter does not fit the device's format"},
     ErrorCodeInfo{"writeVerifyFailed", -32072, "the device read back different parameters"},
@@ -128,7 +139,8 @@ int error_code_for(std::string_view name) {
 }
 
 nlohmann::json RpcError::to_json() const {
-  nlohmann::json data = {{"code", name}};
+  nlohmann::json data = details.is_object() ? details : nlohmann::json::object();
+  data["code"] = name;
   if (!hint.empty()) data["hint"] = hint;
   if (!field.empty()) data["field"] = field;
   return {{"code", code}, {"message", message}, {"data", std::move(data)}};

@@ -36,13 +36,15 @@ std::span<const ErrorCodeInfo> error_codes();
 // The number for a name; rpc_code::kApplicationError for a name not in the table.
 int error_code_for(std::string_view name);
 
-// A JSON-RPC error object: {code, message, data: {code: name, hint?, field?}}.
+// A JSON-RPC error object: {code, message, data: {code: name, hint?, field?, ...details}}.
 struct RpcError {
   int code = rpc_code::kInternalError;
   std::string name;     // stable name, also for the standard codes ("invalidParams")
   std::string message;  // what happened
   std::string hint;     // what to do about it (may be empty)
   std::string field;    // the offending parameter path for invalidParams ("params.rate_hz")
+  // More members of error.data, for errors that say where ({line, key} of a file, ...).
+  nlohmann::json details = nlohmann::json::object();
 
   nlohmann::json to_json() const;
 };

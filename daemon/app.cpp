@@ -21,6 +21,7 @@
 #include "api/history_methods.hpp"
 #include "api/jsonrpc.hpp"
 #include "api/openrpc.hpp"
+#include "api/parameter_file_methods.hpp"
 #include "api/server_methods.hpp"
 #include "api/subscription_methods.hpp"
 #include "api/test_methods.hpp"
@@ -28,6 +29,7 @@
 #include "daemon/calibration/calibration_manager.hpp"
 #include "daemon/device_publisher.hpp"
 #include "daemon/devices/device_manager.hpp"
+#include "daemon/devices/parameter_folder.hpp"
 #include "daemon/logging.hpp"
 #include "daemon/server/iso_time.hpp"
 #include "daemon/server/server.hpp"
@@ -241,6 +243,9 @@ struct Daemon::Impl {
     api::register_device_methods(table, *device_manager, &app_parameters);
     api::register_calibration_methods(table, *calibration, blocking_runner());
     api::register_parameter_methods(table, *device_manager, *calibration);
+    parameter_folder = std::make_unique<devices::ParameterFolderOnDisk>(config.state_dir);
+    api::register_parameter_file_methods(table, *device_manager, *calibration, parameter_folder.get(),
+                                         blocking_runner());
     api::register_history_methods(table, history, blocking_runner());
     if (config.test_source) {
       test = std::make_unique<TestSource>(*io, hub, streams);
@@ -487,6 +492,7 @@ struct Daemon::Impl {
   std::unique_ptr<DevicePublisher> publisher;
   std::unique_ptr<calibrations::CalibrationManager> calibration;
   std::unique_ptr<api::AppParameterSource> app_parameter_source;
+  std::unique_ptr<devices::ParameterFolderOnDisk> parameter_folder;  // parameters/ of the state directory
   const api::AppParameterSource* app_parameters = nullptr;  // the calibration service's
   std::unique_ptr<simhost::EmulatorHost> emulator;
   std::unique_ptr<server::Server> server;

@@ -75,6 +75,9 @@ json app_to_json(const AppParameters& a) {
             {"set_at", a.set_at}};
   if (!a.run.empty()) j["run"] = a.run;
   if (a.history_id) j["history_id"] = *a.history_id;
+  if (!a.method.empty()) j["method"] = a.method;
+  if (!a.solved_at.empty()) j["solved_at"] = a.solved_at;
+  if (!a.quality.empty()) j["quality"] = formats::figures_to_json(a.quality);
   return j;
 }
 
@@ -95,6 +98,15 @@ Result<AppParameters> app_from_json(const json& j) {
   a.set_at = j.value("set_at", "");
   a.run = j.value("run", "");
   if (j.contains("history_id") && j["history_id"].is_number_integer()) a.history_id = j["history_id"].get<int64_t>();
+  a.method = j.value("method", "");
+  a.solved_at = j.value("solved_at", "");
+  if (j.contains("quality") && j["quality"].is_array()) {
+    for (const auto& q : j["quality"]) {
+      if (!q.is_object() || !q.contains("value") || !q["value"].is_number()) continue;
+      a.quality.push_back(calibration::QualityFigure{q.value("name", ""), q["value"].get<double>(), q.value("unit", ""),
+                                                     q.value("description", "")});
+    }
+  }
   return a;
 }
 
@@ -848,6 +860,9 @@ Result<json> CalibrationManager::solve(const std::string& device, SensorKind sen
     app.set_at = now_iso();
     app.run = run_id;
     app.history_id = history_id;
+    app.method = app.origin;
+    app.solved_at = app.set_at;
+    app.quality = solution.quality;
     {
       std::lock_guard lock(s.mutex);
       s.put_app_locked(device, app);
@@ -934,6 +949,7 @@ Result<AppParameters> CalibrationManager::set_app_parameters(const std::string& 
     a.full_scale = spec->full_scale;
     a.parameters = parameters;
     a.origin = "manual";
+    a.method = "manual";
     a.output_unit = std::string(sensors::unit_symbol(chip->unit));
     a.set_at = now_iso();
     {
@@ -945,6 +961,67 @@ Result<AppParameters> CalibrationManager::set_app_parameters(const std::string& 
                        {"range_code", a.range_code},
                        {"origin", a.origin}});
     return a;
+  }());
+}
+
+Result<std::vector<AppParameters>> CalibrationManager::import_app_parameters(const std::string& device,
+                                                                             std::vector<AppParameters> sets,
+                                                                             const api::Caller& caller) {
+  auto& s = *state_;
+  auto snap = s.devices.get(device);
+  if (!snap) return snap.error();
+  const auto taken = s.take(device, caller);
+  if (!taken) return taken.error();
+  return s.keep_lease_on_success(device, *taken, [&]() -> Result<std::vector<AppParameters>> {
+    if (!snap->description) {
+      return make_error("notConnected", fmt::format("the hardware of {} is not known yet", device),
+                        "connect the device once (device.connect) so its chips and ranges are known");
+    }
+    if (sets.empty()) return make_error("invalidParameters", "no parameter sets to load", "select sensors the file has");
+    // Every set is checked before any is stored: a refused import changes nothing.
+    const std::string now = now_iso();
+    for (auto& a : sets) {
+      const auto* chip = chip_of(*snap, a.sensor);
+      if (!chip) {
+        return make_error("sensorNotAvailable",
+                          fmt::format("{} has no {}", device, sensors::sensor_display_name(a.sensor)));
+      }
+      const auto* spec = chip->find_code(a.range_code);
+      if (!spec) {
+        return make_error("invalidRange",
+                          fmt::format("the {} ({}) has no range code {}", sensors::sensor_display_name(a.sensor),
+                                      sensors::chip_name(chip->chip), a.range_code),
+                          fmt::format("it has {}", chip->allowed_ranges()));
+      }
+      if (auto valid = calibration::validate(a.parameters); !valid) {
+        return make_error(calibration::codes::kInvalidParameters,
+                          fmt::format("{} at {}: {}", sensors::sensor_api_name(a.sensor), chip->range_label(*spec),
+                                      valid.error().message),
+                          "give finite offsets, non-zero sensitivities and an invertible alignment");
+      }
+      a.full_scale = spec->full_scale;
+      a.origin = "file";
+      a.set_at = now;
+      a.run.clear();
+      if (a.output_unit.empty()) a.output_unit = std::string(sensors::unit_symbol(chip->unit));
+    }
+    {
+      std::lock_guard lock(s.mutex);
+      auto& list = s.app[device];
+      for (const auto& a : sets) {
+        std::erase_if(list, [&](const AppParameters& x) { return x.sensor == a.sensor && x.range_code == a.range_code; });
+        list.push_back(a);
+      }
+      s.save_app_locked();  // one write for the whole file
+    }
+    for (const auto& a : sets) {
+      s.publish(device, {{"type", "appParameters"},
+                         {"sensor", sensors::sensor_api_name(a.sensor)},
+                         {"range_code", a.range_code},
+                         {"origin", a.origin}});
+    }
+    s.log->info("{} parameter sets of {} loaded from a file into the application", sets.size(), device);
+    return sets;
   }());
 }
 

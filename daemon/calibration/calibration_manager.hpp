@@ -73,6 +73,9 @@ class CalibrationManager final : public api::CalibrationService {
                                                 const std::optional<api::RangeRequest>& range,
                                                 const calibration::CalibrationParameters& parameters,
                                                 const api::Caller& caller) override;
+  Result<std::vector<api::AppParameters>> import_app_parameters(const std::string& device,
+                                                                std::vector<api::AppParameters> sets,
+                                                                const api::Caller& caller) override;
 
   struct State;
 

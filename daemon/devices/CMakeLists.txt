@@ -4,6 +4,7 @@
 add_library(shimmercal_devices STATIC
   registry.cpp
   state_files.cpp
+  parameter_folder.cpp
   device_connection.cpp
   device_manager.cpp)
 target_link_libraries(shimmercal_devices

@@ -30,7 +30,8 @@ Result<void> write_all(int fd, const std::string& text, const char* error_code) 
 
 Result<void> write_file_atomically(const std::string& path, const std::string& text, const char* error_code) {
   const std::string tmp = path + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  // O_NOFOLLOW: a symbolic link planted at the temporary name is never written through.
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOFOLLOW, 0644);
   if (fd < 0)
     return make_error(error_code, fmt::format("cannot write {}: {}", tmp, std::strerror(errno)),
                       "check that the state directory is writable");

@@ -70,3 +70,9 @@ add_dependencies(history_test shimmercald shimmercal)
 shimmercal_integration_test(calibration_http_test SOURCES calibration_http_test.cpp
   LIBS shimmercal_core shimmercal_test_rpc_client TIMEOUT 240)
 add_dependencies(calibration_http_test shimmercald)
+
+# Parameter files through the real shimmercald (--simulate): params.exportIni / importIni end
+# to end, the parameters/ folder's path rules, and SIGKILLs while files are written.
+shimmercal_integration_test(parameter_files_test SOURCES parameter_files_test.cpp
+  LIBS shimmercal_core shimmercal_test_rpc_client TIMEOUT 240)
+add_dependencies(parameter_files_test shimmercald)

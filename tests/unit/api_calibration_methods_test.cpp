@@ -40,6 +40,10 @@ struct SolveOnly final : CalibrationService {
                                            const calibration::CalibrationParameters&, const Caller&) override {
     return make_error("notImplemented", "not used here");
   }
+  Result<std::vector<AppParameters>> import_app_parameters(const std::string&, std::vector<AppParameters>,
+                                                           const Caller&) override {
+    return make_error("notImplemented", "not used here");
+  }
 };
 
 const std::string kSolve =
