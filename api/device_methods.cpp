@@ -576,6 +576,8 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
           required_field("device", device_id()),
           optional_field("rate_hz", Schema::number().exclusive_minimum(0).maximum(2048)),
           optional_field("accel", accel_schema),
+          optional_field("wrAccel", Schema{sensor_range_schema}.describe(
+                                        "the wide-range accelerometer's range whatever the option selects (Shimmer3)")),
           optional_field("gyro", sensor_range_schema),
           optional_field("mag", sensor_range_schema),
       }),
@@ -592,7 +594,8 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
               if (!r) return reply_error(respond, r.error());
               req.accel_range = *r;
             }
-            for (const auto& [key, slot] : {std::pair{"gyro", &req.gyro_range}, std::pair{"mag", &req.mag_range}}) {
+            for (const auto& [key, slot] : {std::pair{"wrAccel", &req.wr_accel_range}, std::pair{"gyro", &req.gyro_range},
+                                            std::pair{"mag", &req.mag_range}}) {
               if (!p.contains(key)) continue;
               auto r = range_param(p[key], std::string("params.") + key);
               if (!r) return reply_error(respond, r.error());

@@ -139,6 +139,7 @@ struct ConfigureRequest {
   std::optional<double> rate_hz;
   std::optional<AccelOption> accel_option;
   std::optional<RangeRequest> accel_range;  // of the accelerometer the option selects
+  std::optional<RangeRequest> wr_accel_range;  // of the wide-range accelerometer, whatever the option
   std::optional<RangeRequest> gyro_range;
   std::optional<RangeRequest> mag_range;
 };

@@ -896,6 +896,16 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
     }
     const SensorKind accel = option == api::AccelOption::WideRange ? SensorKind::WrAccel : SensorKind::LnAccel;
     if (auto r = add_range(accel, req.accel_range); !r) co_return r.error();
+    if (req.wr_accel_range) {
+      if (!d.has(SensorKind::WrAccel))
+        co_return make_error("sensorNotAvailable",
+                             fmt::format("{} has no wide-range accelerometer", sensors::hardware_name(d.hardware)),
+                             "leave wrAccel out");
+      if (accel == SensorKind::WrAccel && req.accel_range)
+        co_return make_error("invalidParams", "accel.range and wrAccel both set the wide-range accelerometer's range",
+                             "give the range once: in wrAccel, or in accel with option \"wideRange\"");
+      if (auto r = add_range(SensorKind::WrAccel, req.wr_accel_range); !r) co_return r.error();
+    }
     if (auto r = add_range(SensorKind::Gyro, req.gyro_range); !r) co_return r.error();
     if (auto r = add_range(SensorKind::Mag, req.mag_range); !r) co_return r.error();
     const bool option_changed = option != accel_option;

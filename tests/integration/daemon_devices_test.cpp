@@ -345,6 +345,17 @@ TEST_F(Devices, ConfiguresRangesByFullScaleOrCodeAndNamesTheAllowedOnes) {
   const json bad = error_of(call("device.configure", {{"device", "sim-2"}, {"gyro", {{"range", 300}}}}));
   EXPECT_EQ(bad["data"]["code"], "invalidRange") << bad.dump();
   EXPECT_NE(bad["data"].value("hint", "").find("2000"), std::string::npos) << bad.dump();
+  // The wide-range accelerometer by name, whatever the option selects: the option and the
+  // low-noise accelerometer stay as they were.
+  s = ok("device.configure", {{"device", "sim-2"}, {"accel", {{"option", "lowNoise"}}}, {"wrAccel", {{"range", 4}}}});
+  EXPECT_EQ(s["accel_option"], "lowNoise");
+  EXPECT_EQ(s["ranges"]["wrAccel"]["full_scale"], 4);
+  EXPECT_EQ(s["ranges"]["lnAccel"]["full_scale"], 2);
+  const json twice = error_of(call("device.configure", {{"device", "sim-2"},
+                                                          {"accel", {{"option", "wideRange"}, {"range", 8}}},
+                                                          {"wrAccel", {{"range", 16}}}}));
+  EXPECT_EQ(twice["data"]["code"], "invalidParams") << twice.dump();
+  EXPECT_EQ(get("sim-2")["ranges"]["wrAccel"]["full_scale"], 4) << "a refused call changes nothing";
   // The new IMU's magnetometer has one range: another one is refused, naming it.
   ASSERT_EQ(ok("device.connect", {{"device", "sim-1"}})["state"], "connected");
   const json fixed = error_of(call("device.configure", {{"device", "sim-1"}, {"mag", {{"range_code", 1}}}}));
@@ -355,6 +366,8 @@ TEST_F(Devices, ConfiguresRangesByFullScaleOrCodeAndNamesTheAllowedOnes) {
   const json wide = error_of(call("device.configure", {{"device", "sim-3"}, {"accel", {{"option", "wideRange"}}}}));
   EXPECT_EQ(wide["data"]["code"], "sensorNotAvailable") << wide.dump();
   EXPECT_FALSE(wide["data"].value("hint", "").empty()) << wide.dump();
+  const json no_wide = error_of(call("device.configure", {{"device", "sim-3"}, {"wrAccel", {{"range", 8}}}}));
+  EXPECT_EQ(no_wide["data"]["code"], "sensorNotAvailable") << no_wide.dump();
   const json s2 = ok("device.configure", {{"device", "sim-3"}, {"accel", {{"range", 6}}}, {"rate_hz", 51.2}});
   EXPECT_EQ(s2["ranges"]["lnAccel"]["full_scale"], 6);
 }
