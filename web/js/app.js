@@ -5,6 +5,7 @@
 import { RpcClient } from './rpc.js';
 import { state, set, touch, runKey } from './store.js';
 import { SENSORS } from './router.js';
+import { saveTextFile, readPickedFile } from './files.js';
 
 const TOKEN_KEY = 'shimmercal.token';
 
@@ -125,6 +126,38 @@ export async function deviceCall(method, device, params = {}) {
     touch('devices');
   }
   return result;
+}
+
+// Parameter files (.ini, the manual's save/load workflow): the daemon writes and reads the
+// text (params.exportIni, params.importIni); the browser saves and picks the file.
+// `sensors` empty or absent: ALL. Every range the application holds is saved.
+export async function saveParametersToFile(device, { sensors } = {}) {
+  const res = await rpc.call('params.exportIni', { device, ...(sensors?.length ? { sensors } : {}), ranges: 'all', source: 'app' });
+  const saved = saveTextFile(res.filename, res.text);
+  return { ...saved, sets: res.sets || [] };
+}
+
+// Loads a file the user picks into the application (never the device). A file of other
+// hardware is refused by the daemon; `confirmOverride(error)` decides whether to load it
+// anyway ({declined: true} when not). Returns null when no file was picked.
+export async function loadParametersFromFile(device, input, { sensors, confirmOverride } = {}) {
+  const picked = await readPickedFile(input);
+  if (!picked) return null;
+  const params = { device, text: picked.text, ...(sensors?.length ? { sensors } : {}) };
+  let res;
+  try {
+    res = await rpc.call('params.importIni', params);
+  } catch (e) {
+    if (e.errorName !== 'hardwareMismatch' || !confirmOverride) {
+      e.message = `${picked.name}: ${e.message}`;
+      throw e;
+    }
+    if (!confirmOverride(e, picked.name)) return { name: picked.name, declined: true };
+    res = await rpc.call('params.importIni', { ...params, override_hardware: true });
+  }
+  await refreshAppParams(device).catch(() => {});
+  announce(`Loaded ${res.loaded?.length || 0} parameter sets from ${picked.name} into the application`);
+  return { name: picked.name, ...res };
 }
 
 function onEventNotification(e) {

@@ -5,7 +5,8 @@ import { h, replace, text } from '../dom.js';
 import { state } from '../store.js';
 import { href, go, SENSORS } from '../router.js';
 import { SENSOR_LABEL, SENSOR_SHORT } from '../format.js';
-import { stateBadge, Outcome, runAction } from '../components.js';
+import { stateBadge, Outcome, runAction, importReport } from '../components.js';
+import { parameterFileInput } from '../files.js';
 import * as sensorView from './sensor.js';
 
 export const title = (r) => `${r.device || 'Device'}${r.sensor ? ` · ${SENSOR_SHORT[r.sensor]}` : ''}`;
@@ -79,8 +80,10 @@ export function mount(root, { app, route }) {
       if (rate && Math.abs(rate - (d.rate_hz || 0)) > 1e-6) params.rate_hz = rate;
       if (d.hardware === 'Shimmer3') {
         params.accel = { option: els.option.value };
+        // The wide-range accelerometer by name: `accel.range` would be the range of the
+        // accelerometer the option selects, the low-noise one by default.
         const code = els.ranges.wrAccel.value;
-        if (code !== '' && Number(code) !== d.ranges?.wrAccel?.code) params.accel.range_code = Number(code);
+        if (code !== '' && Number(code) !== d.ranges?.wrAccel?.code) params.wrAccel = { range_code: Number(code) };
       }
       for (const k of ['gyro', 'mag']) {
         const code = els.ranges[k].value;
@@ -112,6 +115,20 @@ export function mount(root, { app, route }) {
       }, { busyText: 'Resetting…', okText: 'The device holds the firmware defaults now' });
     });
 
+    // ALL parameters to and from a file (.ini): the application's parameters of every sensor
+    // and every range it holds; loading fills the application only.
+    els.saveFile = h('button', { type: 'button', 'data-action': 'save-all-file' }, 'Save ALL to file');
+    els.loadFile = h('button', { type: 'button', 'data-action': 'load-all-file' }, 'Load ALL from file…');
+    els.fileInput = parameterFileInput('load-all-file-input');
+    els.saveFile.addEventListener('click', () => runAction(els.saveFile, outcome, () => app.saveParametersToFile(r.device),
+      { busyText: 'Saving…', okText: (x) => `Saved ${x.name}: ${x.sets.length} parameter set${x.sets.length === 1 ? '' : 's'} of the application (every sensor, every range it holds).` }));
+    els.loadFile.addEventListener('click', () => runAction(els.loadFile, outcome, () => {
+      const d = state.devices.get(r.device);
+      return app.loadParametersFromFile(r.device, els.fileInput, {
+        confirmOverride: (e, name) => confirm(`${name} is for other hardware: ${e.message}. Load its parameters into ${d.name || d.id} anyway?`),
+      });
+    }, { busyText: 'Loading…', okText: (res) => (!res ? '' : res.declined ? `${res.name} was not loaded: it is for other hardware.` : importReport(res)) }));
+
     els.tablist = h('div', { role: 'tablist', 'aria-label': 'Sensors' });
     els.tabpanel = h('div', { role: 'tabpanel', id: 'sensor-panel', tabindex: '0' });
 
@@ -124,6 +141,7 @@ export function mount(root, { app, route }) {
         h('h2', {}, 'Configuration'), els.configForm, els.configNote,
         h('h2', {}, 'All sensors'),
         h('div', { class: 'actions' }, els.writeAll, els.readAll, els.resetAll),
+        h('div', { class: 'actions' }, els.saveFile, els.loadFile, els.fileInput),
         outcome.el),
       els.tablist, els.tabpanel);
     return true;
@@ -163,6 +181,9 @@ export function mount(root, { app, route }) {
     const configurable = connected && !other;
     for (const el of [els.rate, els.option, els.apply, ...Object.values(els.ranges), els.writeAll, els.readAll, els.resetAll]) el.disabled = !configurable;
     els.resetAll.disabled = !configurable || d.capabilities?.reset_calibration === false;
+    // Files need the device's hardware and chips (known once it was connected).
+    els.saveFile.disabled = !d.hardware;
+    els.loadFile.disabled = !d.hardware || other;
     text(els.configNote, !connected ? 'Connect the device to change its configuration.' : other ? 'Another client holds this device; you can watch but not change it.' : d.state === 'streaming' ? 'Changing a range while a calibration runs aborts that run (a calibration belongs to one range).' : '');
 
     const rates = [...RATES_HZ];

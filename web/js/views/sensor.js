@@ -13,7 +13,8 @@
 import { h, replace, text } from '../dom.js';
 import { state, runKey, touch } from '../store.js';
 import { SENSOR_LABEL, SENSITIVITY_UNIT, num, ago, when } from '../format.js';
-import { Outcome, runAction, errorBox } from '../components.js';
+import { Outcome, runAction, errorBox, driftTable, importReport } from '../components.js';
+import { parameterFileInput } from '../files.js';
 import * as accel from './accel.js';
 import * as gyro from './gyro.js';
 import * as mag from './mag.js';
@@ -25,7 +26,7 @@ const METHODS = [
   { id: 'shimmer', label: 'Shimmer method', name: 'Shimmer method', about: 'the manual’s formulas (Appendix III and IV)' },
   { id: 'best', label: 'Best estimate', name: 'best estimate', about: 'a fit of every sample, with uncertainties' },
 ];
-const METHOD_LABEL = { shimmer: 'Shimmer method', best: 'best estimate', manual: 'manual entry', device: 'the device’s values' };
+const METHOD_LABEL = { shimmer: 'Shimmer method', best: 'best estimate', manual: 'manual entry', device: 'the device’s values', datasheet: 'datasheet values' };
 const AXES = ['x', 'y', 'z'];
 const KINDS = ['offset', 'sensitivity', 'alignment'];
 const KIND_LABEL = { offset: 'Offset', sensitivity: 'Sensitivity', alignment: 'Alignment' };
@@ -131,6 +132,11 @@ const originText = (p) => {
   const label = METHOD_LABEL[p.origin] || p.origin || 'unknown';
   if (p.origin === 'device') return 'The application uses the device’s own values.';
   const at = p.set_at ? ` (${ago(p.set_at) || when(p.set_at)})` : '';
+  if (p.origin === 'datasheet') return 'The application uses the chip’s datasheet values (the device holds none of its own).';
+  if (p.origin === 'file') {
+    const solved = p.solved_at || p.method ? ` (${p.method ? `${METHOD_LABEL[p.method] || p.method}` : 'solved'}${p.solved_at ? `, ${when(p.solved_at)}` : ''})` : '';
+    return `Loaded from a parameter file${at}${solved}.`;
+  }
   return p.origin === 'manual' ? `Entered by hand${at}.` : `Solved with the ${label}${at}.`;
 };
 
@@ -339,6 +345,7 @@ export function mount(root, { app, device, sensor }) {
         h('p', { class: 'error-code' }, `(${w.code})`))))
       : h('p', { class: 'note' }, 'None.'));
     if (devP?.parameters) col.append(movement(sensor, s.parameters, devP.parameters));
+    if ('drift' in res) col.append(driftTable(res.drift, { testid: `solution-drift-${m.id}` }));
     const applyBtn = h('button', { type: 'button', 'data-action': 'apply', 'data-method': m.id, disabled: applied }, applied ? `${meta.label} applied` : `Apply ${meta.name}`);
     const writeBtn = h('button', { type: 'button', class: 'primary', 'data-action': 'write', 'data-method': m.id, disabled: stored }, 'Write to device');
     applyBtn.addEventListener('click', () => runAction(applyBtn, methodOutcome[m.id], () => apply(m.id), { busyText: 'Applying…' }));
@@ -426,6 +433,24 @@ export function mount(root, { app, device, sensor }) {
   const saveBtn = h('button', { type: 'button', class: 'primary', 'data-action': 'save-to-device' }, 'Save to device');
   const loadBtn = h('button', { type: 'button', 'data-action': 'load-from-device' }, 'Load from device');
   const editBtn = h('button', { type: 'button', 'data-action': 'edit-params', 'aria-expanded': 'false' }, 'Enter parameters by hand…');
+  const saveFileBtn = h('button', { type: 'button', 'data-action': 'save-file' }, 'Save to file');
+  const loadFileBtn = h('button', { type: 'button', 'data-action': 'load-file' }, 'Load from file…');
+  const fileInput = parameterFileInput(`load-file-input-${sensor}`);
+  const warningsEl = h('div', { class: 'params-warnings' });
+
+  // This sensor to and from a parameter file: every range the application holds for it; a
+  // file with more sensors (an ALL file) gives only this one.
+  saveFileBtn.addEventListener('click', () => runAction(saveFileBtn, paramsOutcome, () => app.saveParametersToFile(device, { sensors: [sensor] }),
+    { busyText: 'Saving…', okText: (x) => `Saved ${x.name}: the application’s ${label.toLowerCase()} parameters (${x.sets.length} range${x.sets.length === 1 ? '' : 's'}).` }));
+  loadFileBtn.addEventListener('click', () => runAction(loadFileBtn, paramsOutcome, async () => {
+    const d = state.devices.get(device);
+    const res = await app.loadParametersFromFile(device, fileInput, {
+      sensors: [sensor],
+      confirmOverride: (e, name) => confirm(`${name} is for other hardware: ${e.message}. Load its ${label.toLowerCase()} parameters into ${d?.name || device} anyway?`),
+    });
+    if (res && !res.declined) await refreshParams();
+    return res;
+  }, { busyText: 'Loading…', okText: (res) => (!res ? '' : res.declined ? `${res.name} was not loaded: it is for other hardware.` : importReport(res)) }));
 
   saveBtn.addEventListener('click', () => runAction(saveBtn, paramsOutcome, async () => {
     lastWrite = null;
@@ -585,6 +610,15 @@ export function mount(root, { app, device, sensor }) {
     saveBtn.className = appP?.differs_from_device ? 'primary' : '';
     loadBtn.disabled = !connected || other;
     editBtn.disabled = !connected || other;
+    saveFileBtn.disabled = !d?.hardware || (!appP && !devP);
+    loadFileBtn.disabled = !d?.hardware || other;
+    // The device's stored values checked against the chip's datasheet (e.g. a slot holding
+    // another range's sensitivity): never used silently as if calibrated.
+    const warnings = [...(devP?.warnings || []), ...(appP?.warnings || [])]
+      .filter((w, i, all) => all.findIndex((x) => x.code === w.code && x.message === w.message) === i);
+    replace(warningsEl, warnings.length ? h('ul', { class: 'warnings', 'data-testid': 'params-warnings' }, warnings.map((w) => h('li', { 'data-warning': w.code },
+      h('p', {}, h('span', { 'aria-hidden': 'true' }, '⚠ '), h('strong', {}, 'Warning: '), w.message),
+      w.hint ? h('p', { class: 'error-hint' }, h('strong', {}, 'What to do: '), w.hint) : null))) : null);
     if (!appP && !devP) {
       text(paramsInfo, paramsError ? `The parameters cannot be read: ${paramsError.message}` : !connected ? 'Connect the device to see its parameters.' : 'Reading the parameters…');
       replace(differsBadge);
@@ -651,8 +685,9 @@ export function mount(root, { app, device, sensor }) {
       solutionsEl),
     h('section', { class: 'panel sensor-params', 'aria-labelledby': `params-title-${sensor}` },
       paramsTitle, paramsInfo, differsBadge, paramsGrid, storedEl,
+      warningsEl,
       h('div', { class: 'actions' }, saveBtn, loadBtn, editBtn),
-      h('p', { class: 'note' }, 'Saving to and loading from a file come with the parameter files (.ini).'),
+      h('div', { class: 'actions' }, saveFileBtn, loadFileBtn, fileInput),
       paramsOutcome.el, form));
 
   procedure = PROCEDURES[sensor].mount(procedureEl, ctx);
