@@ -115,6 +115,74 @@ json solution_to_json(const calibration::Solution& s) {
   return out;
 }
 
+Result<calibration::Solution> solution_from_json(const json& j) {
+  if (!j.is_object()) return bad_field("a solution must be a JSON object");
+  calibration::Solution s;
+  const auto method = calibration::parse_method(j.value("method", ""));
+  if (!method) return bad_field(fmt::format("solution field \"method\" must be shimmer or best, not {}", j.value("method", json()).dump()));
+  s.method = *method;
+  const auto sensor = sensors::parse_sensor_kind(j.value("sensor", ""));
+  if (!sensor) return bad_field(fmt::format("solution field \"sensor\" names no sensor: {}", j.value("sensor", json()).dump()));
+  s.sensor = *sensor;
+  if (j.contains("output_unit") && !j["output_unit"].is_string()) return bad_field("solution field \"output_unit\" must be text");
+  s.output_unit = j.value("output_unit", "");
+  auto parameters = parameters_from_json(j.value("parameters", json()));
+  if (!parameters) return parameters.error();
+  s.parameters = *parameters;
+  for (const auto& q : j.value("quality", json::array())) {
+    if (!q.is_object() || !q.contains("name") || !q["name"].is_string() || !q.contains("value") || !q["value"].is_number())
+      return bad_field("solution field \"quality\" must hold {name, value, unit, description} entries");
+    s.add_figure(q["name"].get<std::string>(), q["value"].get<double>(), q.value("unit", ""), q.value("description", ""));
+  }
+  for (const auto& w : j.value("warnings", json::array())) {
+    if (!w.is_object() || !w.contains("code") || !w["code"].is_string())
+      return bad_field("solution field \"warnings\" must hold {code, message, hint} entries");
+    s.warnings.push_back({w["code"].get<std::string>(), w.value("message", ""), w.value("hint", "")});
+  }
+  if (const auto u = j.find("uncertainty"); u != j.end() && !u->is_null()) {
+    auto offset = vec_from(*u, "offset_sd");
+    if (!offset) return offset.error();
+    auto sensitivity = vec_from(*u, "sensitivity_sd");
+    if (!sensitivity) return sensitivity.error();
+    calibration::ParameterUncertainty unc{*offset, *sensitivity, Mat3::Zero()};
+    const auto a = u->find("alignment_sd");
+    if (a == u->end() || !a->is_array() || a->size() != 3) return bad_field("field \"alignment_sd\" must be 3 rows");
+    for (std::size_t i = 0; i < 3; ++i) {
+      const json& row = (*a)[i];
+      if (!row.is_array() || row.size() != 3) return bad_field(fmt::format("field \"alignment_sd\"[{}] must be 3 numbers", i));
+      for (std::size_t k = 0; k < 3; ++k) {
+        if (!row[k].is_number()) return bad_field(fmt::format("field \"alignment_sd\"[{}][{}] must be a number", i, k));
+        unc.alignment_sd(int(i), int(k)) = row[k].get<double>();
+      }
+    }
+    s.uncertainty = unc;
+  }
+  return s;
+}
+
+namespace {
+
+json exceeds_json(const calibration::Exceeds& e) { return e ? json(*e) : json(nullptr); }
+
+}  // namespace
+
+json drift_to_json(const calibration::Drift& d) {
+  return json{{"offset",
+               {{"per_axis", vec_json(d.offset.per_axis)},
+                {"norm", d.offset.norm},
+                {"unit", d.offset.unit},
+                {"exceeds_uncertainty", exceeds_json(d.offset.exceeds_uncertainty)}}},
+              {"sensitivity_percent",
+               {{"per_axis", vec_json(d.sensitivity.per_axis_percent)},
+                {"max_abs", d.sensitivity.max_abs_percent},
+                {"exceeds_uncertainty", exceeds_json(d.sensitivity.exceeds_uncertainty)}}},
+              {"alignment_deg",
+               {{"per_axis", vec_json(d.alignment.per_axis_deg)},
+                {"rotation", d.alignment.rotation_deg},
+                {"exceeds_uncertainty", exceeds_json(d.alignment.exceeds_uncertainty)}}},
+              {"exceeds_uncertainty", exceeds_json(d.exceeds_uncertainty)}};
+}
+
 json error_to_json(const Error& e) { return json{{"code", e.code}, {"message", e.message}, {"hint", e.hint}}; }
 
 json device_summary_to_json(const calibration::CalibrationRun& run) {

@@ -5,6 +5,7 @@
 #include <nlohmann/json_fwd.hpp>
 #include <vector>
 
+#include "core/calibration/drift.hpp"
 #include "core/calibration/parameters.hpp"
 #include "core/calibration/run.hpp"
 #include "core/calibration/side_by_side.hpp"
@@ -21,6 +22,14 @@ Result<calibration::CalibrationParameters> parameters_from_json(const nlohmann::
 // {method, sensor, output_unit, parameters, quality: [{name, value, unit, description}],
 //  uncertainty?, warnings: [{code, message, hint}]}
 nlohmann::json solution_to_json(const calibration::Solution& s);
+// Reads the form solution_to_json writes (the history keeps solutions in it); the error
+// (invalidParameters) names the field. Fields solution_to_json leaves out may be absent
+// (quality, warnings, uncertainty); parameter_units is not read.
+Result<calibration::Solution> solution_from_json(const nlohmann::json& j);
+// {offset: {per_axis, norm, unit, exceeds_uncertainty}, sensitivity_percent: {per_axis,
+//  max_abs, exceeds_uncertainty}, alignment_deg: {per_axis, rotation, exceeds_uncertainty},
+//  exceeds_uncertainty}; an unknown comparison is null.
+nlohmann::json drift_to_json(const calibration::Drift& d);
 // {code, message, hint}
 nlohmann::json error_to_json(const Error& e);
 // [{name, value, unit, description}] and [{code, message, hint}], as in a solution.
