@@ -20,7 +20,14 @@ std::string number_text(const json& v) {
 
 // "string, one of \"raw\", \"calibrated\"", "number > 0", "integer, 0 to 1000".
 std::string type_text(const json& s) {
-  std::string t = s.contains("type") ? s["type"].get<std::string>() : "any";
+  std::string t = "any";
+  std::string or_null;
+  if (s.contains("type") && s["type"].is_array()) {  // [T, "null"]: a nullable T
+    t = s["type"][0].get<std::string>();
+    or_null = " or null";
+  } else if (s.contains("type")) {
+    t = s["type"].get<std::string>();
+  }
   if (t == "array" && s.contains("items")) t = "array of " + type_text(s["items"]);
   if (t == "object" && s.contains("additionalProperties") && s["additionalProperties"].is_object()) {
     t = "object of " + type_text(s["additionalProperties"]);
@@ -37,7 +44,7 @@ std::string type_text(const json& s) {
   if (s.contains("maxLength")) parts.push_back(fmt::format("at most {} characters", s["maxLength"].get<int>()));
   if (s.contains("maxItems")) parts.push_back(fmt::format("at most {} items", s["maxItems"].get<int>()));
   for (const auto& p : parts) t += ", " + p;
-  return t;
+  return t + or_null;
 }
 
 // A nested bullet list of an object schema's fields, in declaration order (the order of

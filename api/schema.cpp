@@ -86,12 +86,14 @@ Schema& Schema::min_length(std::size_t n) { min_length_ = n; return *this; }
 Schema& Schema::max_length(std::size_t n) { max_length_ = n; return *this; }
 Schema& Schema::max_items(std::size_t n) { max_items_ = n; return *this; }
 Schema& Schema::allow_other_fields() { open_ = true; return *this; }
+Schema& Schema::nullable() { nullable_ = true; return *this; }
 
 Result<nlohmann::json> Schema::validate(const nlohmann::json& value, const std::string& path,
                                         std::string* bad_path) const {
   auto wrong_type = [&] {
     return violation(path, fmt::format("expected {}, got {}", type_phrase(type_), json_type_phrase(value)), bad_path);
   };
+  if (nullable_ && value.is_null()) return value;
   switch (type_) {
     case Type::Any: return value;
     case Type::Null:
@@ -223,6 +225,7 @@ nlohmann::json Schema::to_json_schema() const {
       s["additionalProperties"] = open_;
       break;
   }
+  if (nullable_ && s.contains("type")) s["type"] = nlohmann::json::array({s["type"], "null"});
   if (!description_.empty()) s["description"] = description_;
   if (minimum_) s["minimum"] = *minimum_;
   if (maximum_) s["maximum"] = *maximum_;

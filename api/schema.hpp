@@ -42,6 +42,9 @@ class Schema {
   // Objects: fields beyond the declared ones are kept (for documents that only fix some
   // fields, such as event payloads); by default they are refused.
   Schema& allow_other_fields();
+  // null is accepted besides the type (JSON Schema "type": [T, "null"]): a result field that
+  // is null when there is nothing to say, such as a drift without a previous calibration.
+  Schema& nullable();
 
   Type type() const { return type_; }
   const std::string& description() const { return description_; }
@@ -70,6 +73,7 @@ class Schema {
   std::vector<Field> fields_;
   bool is_map_ = false;
   bool open_ = false;
+  bool nullable_ = false;
 };
 
 struct Field {

@@ -86,5 +86,17 @@ TEST(Schema, JsonSchemaRendering) {
   EXPECT_EQ(s["properties"]["labels"]["additionalProperties"]["type"], "string");
 }
 
+TEST(Schema, NullableAcceptsNullAndSaysSo) {
+  Schema s = Schema::object({required_field("drift", Schema::object({required_field("norm", Schema::number())}).nullable()),
+                             required_field("flag", Schema::boolean().nullable())});
+  EXPECT_TRUE(s.validate({{"drift", nullptr}, {"flag", nullptr}}, "result").ok());
+  EXPECT_TRUE(s.validate({{"drift", {{"norm", 1.5}}}, {"flag", true}}, "result").ok());
+  EXPECT_FALSE(s.validate({{"drift", 3}, {"flag", true}}, "result").ok());
+  EXPECT_FALSE(Schema::boolean().validate(nullptr, "x").ok());  // only when asked for
+  const json j = s.to_json_schema();
+  EXPECT_EQ(j["properties"]["drift"]["type"], json::array({"object", "null"}));
+  EXPECT_EQ(j["properties"]["flag"]["type"], json::array({"boolean", "null"}));
+}
+
 }  // namespace
 }  // namespace shimmercal::api
