@@ -320,7 +320,12 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
           "method: `shimmer` (the manual's procedure) or `best` (best estimate, the default). The parameters "
           "become the application's parameters of that sensor at the run's range (params.get source app); "
           "params.writeToDevice stores them. The run is kept as a recording in the state directory and in the "
-          "history.",
+          "history (`history_id`; `history_error` when it could not be kept). `drift` compares the solution with "
+          "the previous calibration of the same device, sensor and range in the history, as history.get does: "
+          "{previous: {history_id, solved_at, method}, offset: {per_axis, norm, unit, exceeds_uncertainty}, "
+          "sensitivity_percent: {per_axis, max_abs, exceeds_uncertainty}, alignment_deg: {per_axis, rotation, "
+          "exceeds_uncertainty}, exceeds_uncertainty}, null when there is none (`drift_error` when the history "
+          "could not be read); docs/formats.md, \"Drift\".",
       .params = with({optional_field("method", Schema::string().one_of({"shimmer", "best"}), "best")}),
       .result = document(),
       .errors = run_errors({"stepInProgress", "missingFace", "missingTurn", "missingStep", "insufficientData",

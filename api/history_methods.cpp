@@ -2,10 +2,16 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <cctype>
+
 #include "api/device_methods.hpp"
+#include "core/calibration/drift.hpp"
 #include "core/calibration/side_by_side.hpp"
 #include "core/formats/recording.hpp"
 #include "core/formats/solution_json.hpp"
+#include "core/protocol/device_uri.hpp"
+#include "core/util/file_name.hpp"
 
 namespace shimmercal::api {
 namespace {
@@ -59,6 +65,51 @@ Schema solution_schema() {
       "{method, error} (docs/formats.md)");
 }
 
+Schema exceeds_schema(const char* what) {
+  return Schema::boolean().nullable().describe(
+      std::string(what) + " larger than the solution's own standard deviation (1 sd) on some axis; null when an "
+      "uncertainty is missing (the Shimmer method estimates none)");
+}
+
+Schema per_axis_schema(const char* what) { return Schema::array(Schema::number()).max_items(3).describe(what); }
+
+Schema drift_schema() {
+  return Schema::object({
+             required_field("previous", Schema::object({
+                                            required_field("history_id", Schema::integer()),
+                                            required_field("solved_at", Schema::string()),
+                                            required_field("method", Schema::string()),
+                                        }).describe("the history entry compared with")),
+             required_field("offset",
+                            Schema::object({
+                                required_field("per_axis", per_axis_schema("(b - b_prev) / K per sensor axis")),
+                                required_field("norm", Schema::number()),
+                                required_field("unit", Schema::string().describe("m/s^2, deg/s, Ga or local")),
+                                required_field("exceeds_uncertainty", exceeds_schema("a change")),
+                            })),
+             required_field("sensitivity_percent",
+                            Schema::object({
+                                required_field("per_axis", per_axis_schema("100 (K - K_prev) / K_prev")),
+                                required_field("max_abs", Schema::number()),
+                                required_field("exceeds_uncertainty", exceeds_schema("a change")),
+                            })),
+             required_field("alignment_deg",
+                            Schema::object({
+                                required_field("per_axis", per_axis_schema("angle between the rows of the alignments")),
+                                required_field("rotation", Schema::number().describe(
+                                                               "angle of the rotation between the alignments made "
+                                                               "orthonormal")),
+                                required_field("exceeds_uncertainty", exceeds_schema("a row's angle")),
+                            })),
+             required_field("exceeds_uncertainty",
+                            Schema::boolean().nullable().describe("any part exceeds; null when none does and one "
+                                                                  "is unknown")),
+         })
+      .nullable()
+      .describe("the change against the previous calibration of the same device, sensor and range "
+                "(docs/formats.md, \"Drift\"); null when the history holds none");
+}
+
 // The newest face run of the same device recorded before `id`: its faces calibrate the
 // accelerometer that gives a magnetometer run its alignment.
 std::vector<calibration::CalibrationRun> related_face_runs(const HistoryService& history, int64_t id,
@@ -83,6 +134,121 @@ std::vector<calibration::CalibrationRun> related_face_runs(const HistoryService&
     break;
   }
   return related;
+}
+
+// How many earlier entries the search for a previous calibration looks at: enough for years
+// of a device's calibrations, bounded so that a history.get stays a few queries.
+constexpr int kPreviousCalibrationScan = 200;
+
+struct PreviousCalibration {
+  HistorySummary summary;
+  calibration::CalibrationParameters parameters;
+};
+
+// The search of PreviousCalibrationQuery (history_methods.hpp), newest entries first.
+Result<std::optional<PreviousCalibration>> find_previous_calibration(const HistoryService& history,
+                                                                     const PreviousCalibrationQuery& q) {
+  // The compared calibration's own recording, read only when an entry has as many bytes.
+  std::optional<std::size_t> own_bytes;
+  std::optional<std::string> own_text;
+  const auto own_size = [&]() -> Result<std::size_t> {
+    if (!own_bytes) {
+      if (q.recording) {
+        own_bytes = q.recording->size();
+      } else if (q.recording_entry) {
+        auto r = history.get(*q.recording_entry, false);
+        if (!r) return r.error();
+        own_bytes = r->recording_bytes;
+      } else {
+        own_bytes = 0;
+      }
+    }
+    return *own_bytes;
+  };
+  const auto same_recording = [&](int64_t id) -> Result<bool> {
+    if (!own_text) {
+      if (q.recording) {
+        own_text = *q.recording;
+      } else {
+        auto r = history.get(*q.recording_entry, true);
+        if (!r) return r.error();
+        own_text = r->recording.value_or("");
+      }
+    }
+    auto other = history.get(id, true);
+    if (!other) return other.error();
+    return other->recording.value_or("") == *own_text;
+  };
+
+  HistoryQuery list;
+  list.device = q.device_id;
+  list.sensor = q.sensor;
+  list.before = q.before;
+  list.limit = 50;
+  std::optional<PreviousCalibration> newest_of_any_method;
+  int examined = 0;
+  while (examined < kPreviousCalibrationScan) {
+    auto page = history.list(list);
+    if (!page) return page.error();
+    for (const auto& e : page->entries) {
+      if (++examined > kPreviousCalibrationScan) break;
+      if (e.range_code != q.range_code || (e.quality.is_object() && e.quality.contains("error"))) continue;
+      if (newest_of_any_method && e.method != q.method) continue;  // only the same method can still win
+      auto record = history.get(e.id, false);
+      if (!record) return record.error();
+      auto solution = formats::solution_from_json(record->solution);
+      if (!solution || solution->output_unit != q.output_unit) continue;
+      if (q.recording || q.recording_entry) {
+        auto bytes = own_size();
+        if (!bytes) return bytes.error();
+        if (record->recording_bytes == *bytes && *bytes > 0) {
+          auto same = same_recording(e.id);
+          if (!same) return same.error();
+          if (*same) continue;
+        }
+      }
+      PreviousCalibration found{e, solution->parameters};
+      if (e.method == q.method) return std::optional<PreviousCalibration>(std::move(found));
+      newest_of_any_method = std::move(found);
+    }
+    if (!page->next_before) break;
+    list.before = page->next_before;
+  }
+  return newest_of_any_method;
+}
+
+std::optional<sensors::Chip> chip_named(const json& chips, sensors::SensorKind sensor) {
+  const std::string key(sensors::sensor_api_name(sensor));
+  if (!chips.is_object() || !chips.contains(key) || !chips[key].is_string()) return std::nullopt;
+  return sensors::parse_chip(chips[key].get<std::string>());
+}
+
+Error corrupt_entry(int64_t id, const std::string& what) {
+  return make_error("historyCorrupt", fmt::format("history entry {}: {}", id, what),
+                    "the entry's metadata is still available through history.get; re-solve its run with "
+                    "history.resolve");
+}
+
+// "2026-03-01T12:34:56.789Z" -> "20260301T123456Z".
+std::string compact_time(std::string_view iso) {
+  std::string out;
+  for (const char c : iso.substr(0, std::min<std::size_t>(iso.size(), 19)))
+    if (c != '-' && c != ':') out += c;
+  return out.empty() ? out : out + "Z";
+}
+
+// "±2 g" -> "2g", "±500 deg/s" -> "500dps", "±1.3 Ga" -> "1.3Ga".
+std::string compact_range(std::string_view label) {
+  std::string out;
+  for (std::size_t i = 0; i < label.size(); ++i) {
+    if (label.substr(i, 5) == "deg/s") {
+      out += "dps";
+      i += 4;
+    } else if (std::isalnum(static_cast<unsigned char>(label[i])) || label[i] == '.') {
+      out += label[i];
+    }
+  }
+  return out;
 }
 
 }  // namespace
@@ -112,6 +278,108 @@ json history_record_to_json(const HistoryRecord& r) {
   out["recording_format"] = r.recording_format;
   out["recording_bytes"] = r.recording_bytes;
   if (r.recording) out["recording"] = *r.recording;
+  return out;
+}
+
+Result<json> drift_against_previous(const HistoryService& history, const calibration::Solution& solution,
+                                    const PreviousCalibrationQuery& query) {
+  auto previous = find_previous_calibration(history, query);
+  if (!previous) return previous.error();
+  if (!*previous) return json(nullptr);
+  json out = formats::drift_to_json(calibration::solution_drift(solution, (*previous)->parameters));
+  const HistorySummary& p = (*previous)->summary;
+  out["previous"] = {{"history_id", p.id}, {"solved_at", p.created_at}, {"method", p.method}};
+  return out;
+}
+
+json history_entry_to_json(const HistoryService& history, const HistoryRecord& r) {
+  json out = history_record_to_json(r);
+  out["drift"] = nullptr;
+  auto solution = formats::solution_from_json(r.solution);
+  if (!solution) return out;  // an error, or unreadable: nothing to compare
+  PreviousCalibrationQuery q;
+  q.device_id = r.summary.device_id;
+  q.sensor = r.summary.sensor;
+  q.range_code = r.summary.range_code;
+  q.method = r.summary.method;
+  q.output_unit = solution->output_unit;
+  q.before = r.summary.id;
+  q.recording = r.recording ? &*r.recording : nullptr;
+  q.recording_entry = r.summary.id;
+  auto drift = drift_against_previous(history, *solution, q);
+  if (drift) out["drift"] = std::move(*drift);
+  else out["drift_error"] = formats::error_to_json(drift.error());
+  return out;
+}
+
+std::string history_file_stem(const HistorySummary& s) {
+  std::string stem = file_safe(s.device_id) + "_" + file_safe(s.sensor);
+  if (const std::string range = compact_range(s.range_label); !range.empty()) stem += "_" + file_safe(range);
+  if (const std::string when = compact_time(s.created_at); !when.empty()) stem += "_" + file_safe(when);
+  return stem + "_h" + std::to_string(s.id);
+}
+
+Result<formats::ParameterFile> history_parameter_file(const HistoryRecord& r) {
+  const HistorySummary& s = r.summary;
+  if (r.solution.is_object() && r.solution.contains("error")) {
+    return make_error("parameterSourceUnavailable",
+                      fmt::format("history entry {} holds no parameters: its solve failed ({})", s.id,
+                                  r.solution["error"].value("code", "error")),
+                      "solve the run again with history.resolve, or export another entry (history.list)");
+  }
+  auto solution = formats::solution_from_json(r.solution);
+  if (!solution) return corrupt_entry(s.id, "the stored solution cannot be read: " + solution.error().message);
+  const auto hardware = sensors::parse_hardware(s.hardware);
+  if (!hardware) return corrupt_entry(s.id, fmt::format("unknown hardware \"{}\"", s.hardware));
+  formats::ParameterFile file;
+  file.device.hardware = *hardware;
+  file.device.firmware = s.firmware;
+  file.device.name = s.device_name;
+  // The device id is the Bluetooth address when the device has one, else its URI (or a name
+  // of the daemon's own, such as an emulated device's).
+  if (auto address = protocol::parse_bt_address(s.device_id)) {
+    file.device.address = address->to_string();
+  } else if (auto uri = protocol::parse_device_uri(s.device_id)) {
+    file.device.uri = protocol::to_string(*uri);
+  } else if (file.device.name.empty()) {
+    file.device.name = s.device_id;
+  }
+  file.device.chips.ln_accel = chip_named(r.chips, sensors::SensorKind::LnAccel);
+  file.device.chips.wr_accel = chip_named(r.chips, sensors::SensorKind::WrAccel);
+  file.device.chips.gyro = chip_named(r.chips, sensors::SensorKind::Gyro);
+  file.device.chips.mag = chip_named(r.chips, sensors::SensorKind::Mag);
+
+  const auto chip = file.device.chips.of(solution->sensor);
+  const sensors::SensorChip* table = chip ? sensors::find_sensor_chip(solution->sensor, *chip) : nullptr;
+  const sensors::RangeSpec* range = table && s.range_code ? table->find_code(uint8_t(*s.range_code)) : nullptr;
+  if (!range) {
+    return make_error("invalidRange",
+                      fmt::format("history entry {} does not name the chip and range of its {}, which a parameter "
+                                  "file needs for its section",
+                                  s.id, sensors::sensor_display_name(solution->sensor)),
+                      "its recording lacks the device's chips or ranges; the parameters are in history.get's "
+                      "solution (params.set takes them)");
+  }
+  file.sets.push_back(formats::parameter_set_from_solution(*solution, *range, s.created_at, s.id));
+  return file;
+}
+
+Result<json> export_history_entry(const HistoryService& history, int64_t id) {
+  auto record = history.get(id, true);
+  if (!record) return record.error();
+  if (!record->recording || record->recording->empty()) {
+    return make_error("historyCorrupt", fmt::format("history entry {} has no stored recording", id),
+                      "the entry's metadata and solution are still available through history.get");
+  }
+  const std::string stem = history_file_stem(record->summary);
+  json out = {{"id", id}, {"recording", {{"filename", stem + ".jsonl"}, {"text", *record->recording}}}};
+  auto file = history_parameter_file(*record);
+  if (file) {
+    out["ini"] = {{"filename", stem + ".ini"}, {"text", formats::write_parameter_file(*file)}};
+  } else {
+    out["ini"] = nullptr;
+    out["ini_error"] = formats::error_to_json(file.error());
+  }
   return out;
 }
 
@@ -186,7 +454,10 @@ void register_history_methods(MethodTable& table, const HistoryService& history,
       .name = "history.get",
       .summary = "One past run: metadata, the stored solution with its quality and warnings; the samples on request.",
       .description = "With `samples: true` the result carries the run recording (`recording`, the text of a "
-                     "`shimmercal-recording/1` file, docs/formats.md), which `shimmercal solve` reads as it is.",
+                     "`shimmercal-recording/1` file, docs/formats.md), which `shimmercal solve` reads as it is. "
+                     "`drift` compares the stored solution with the previous calibration of the same device, sensor "
+                     "and range: the newest earlier entry from another recording with parameters in the same output "
+                     "unit, of the same method when there is one, else of any method (docs/formats.md, \"Drift\").",
       .params = Schema::object({
           required_field("id", Schema::integer().minimum(1)),
           optional_field("samples", Schema::boolean().describe("include the run recording"), json(false)),
@@ -198,6 +469,9 @@ void register_history_methods(MethodTable& table, const HistoryService& history,
           required_field("recording_format", Schema::string()),
           required_field("recording_bytes", Schema::integer()),
           optional_field("recording", Schema::string().describe("only with samples: true")),
+          required_field("drift", drift_schema()),
+          optional_field("drift_error", Schema::object({}).allow_other_fields().describe(
+                                            "{code, message, hint}: the previous calibration could not be looked up")),
       }),
       .errors = {"historyNotFound", "historyUnavailable"},
       .requires_auth = true,
@@ -209,8 +483,42 @@ void register_history_methods(MethodTable& table, const HistoryService& history,
             run_and_reply(run, std::move(respond), [&history, id, samples]() -> Result<json> {
               auto r = history.get(id, samples);
               if (!r) return r.error();
-              return history_record_to_json(*r);
+              return history_entry_to_json(history, *r);
             });
+          },
+  });
+  table.add(MethodSpec{
+      .name = "history.export",
+      .summary = "One past run as files: its recording and its solution as a parameter file (.ini).",
+      .description = "`recording.text` is the run recording as the history keeps it (`shimmercal-recording/1`, "
+                     "which `shimmercal solve` reads); `ini.text` the stored solution as a parameter file "
+                     "(`shimmercal-parameters/1`, docs/formats.md): [device] from what the entry knows (id, name, "
+                     "hardware, firmware, chips) and one section for the run's sensor and range with its provenance "
+                     "(solved_at, method, history_id, quality). The file names say device, sensor, range, date and "
+                     "id (`sim-1_lnAccel_2g_20260301T123456Z_h42.ini`) and are safe as one path component. `ini` is "
+                     "null, and `ini_error` says why, when the stored result is an error or the recording lacks the "
+                     "chip or range. Text in the reply: nothing is written on the daemon's host.",
+      .params = Schema::object({required_field("id", Schema::integer().minimum(1))}),
+      .result = Schema::object({
+          required_field("id", Schema::integer()),
+          required_field("recording", Schema::object({
+                                          required_field("filename", Schema::string()),
+                                          required_field("text", Schema::string()),
+                                      })),
+          required_field("ini", Schema::object({
+                                    required_field("filename", Schema::string()),
+                                    required_field("text", Schema::string()),
+                                }).nullable()),
+          optional_field("ini_error", Schema::object({}).allow_other_fields().describe(
+                                          "{code, message, hint}: why there is no parameter file")),
+      }),
+      .errors = {"historyNotFound", "historyCorrupt", "historyUnavailable"},
+      .requires_auth = true,
+      .needs_notifications = false,
+      .handler =
+          [&history, run](const json& params, const std::shared_ptr<ClientSession>&, Responder respond) {
+            const auto id = params["id"].get<int64_t>();
+            run_and_reply(run, std::move(respond), [&history, id]() { return export_history_entry(history, id); });
           },
   });
   table.add(MethodSpec{

@@ -110,7 +110,7 @@ int run_history(Args& args) {
     auto r = (*store)->get(*id, recording_only);
     if (!r) return fail(r.error());
     if (recording_only) std::cout << *r->recording;
-    else std::cout << api::history_record_to_json(*r).dump(2) << '\n';
+    else std::cout << api::history_entry_to_json(**store, *r).dump(2) << '\n';
     return kExitOk;
   }
   if (method != "shimmer" && method != "best" && method != "both")

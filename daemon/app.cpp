@@ -234,7 +234,7 @@ struct Daemon::Impl {
           if (event.value("type", "") == "appParameters") publisher->app_parameters_changed(std::string(device));
           hub.publish_event(device, std::move(event));
         },
-        &history);
+        &history, &history);
     publisher->use_app_parameters([this](const std::string& device) { return calibration->app_parameters(device); });
     app_parameter_source = api::make_app_parameter_source(*device_manager, *calibration);
     app_parameters = app_parameter_source.get();

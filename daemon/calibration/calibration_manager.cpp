@@ -20,6 +20,7 @@
 #include "core/formats/parameter_units.hpp"
 #include "core/formats/solution_json.hpp"
 #include "core/procedure/procedures.hpp"
+#include "core/util/file_name.hpp"
 #include "core/util/iso_time.hpp"
 #include "daemon/devices/state_files.hpp"
 
@@ -38,13 +39,6 @@ constexpr std::string_view kAppParametersFormat = "shimmercal-app-parameters/1";
 constexpr double kTicksPerSecond = 32768.0;
 
 std::string now_iso() { return iso8601_utc(std::chrono::system_clock::now()); }
-
-// File-name-safe form of a device id (MAC addresses and URIs have ':' and '/').
-std::string file_safe(std::string_view s) {
-  std::string out;
-  for (const char c : s) out += (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '.') ? c : '_';
-  return out;
-}
 
 Error run_not_found(const std::string& device, SensorKind sensor) {
   return make_error("runNotFound",
@@ -156,8 +150,8 @@ struct Actions {
 
 struct CalibrationManager::State : std::enable_shared_from_this<State> {
   State(const net::any_io_executor& e, api::DeviceService& d, CalibrationOptions o, EventPublisher p,
-        api::HistorySink* h)
-      : executor(e), devices(d), options(std::move(o)), publish(std::move(p)), history(h),
+        api::HistorySink* h, const api::HistoryService* hp)
+      : executor(e), devices(d), options(std::move(o)), publish(std::move(p)), history(h), previous(hp),
         log(spdlog::default_logger()->clone("calibration")) {
     if (!options.state_dir.empty()) {
       recordings_dir = (fs::path(options.state_dir) / "recordings").string();
@@ -172,6 +166,7 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
   CalibrationOptions options;
   EventPublisher publish;
   api::HistorySink* history;
+  const api::HistoryService* previous;  // the previous calibration of a solve (drift)
   std::shared_ptr<spdlog::logger> log;
   std::string recordings_dir, app_file;
 
@@ -517,8 +512,9 @@ class RunSink final : public api::SampleSink {
 // ---- CalibrationManager
 
 CalibrationManager::CalibrationManager(const net::any_io_executor& executor, api::DeviceService& devices,
-                                       CalibrationOptions options, EventPublisher publish, api::HistorySink* history)
-    : state_(std::make_shared<State>(executor, devices, std::move(options), std::move(publish), history)) {}
+                                       CalibrationOptions options, EventPublisher publish, api::HistorySink* history,
+                                       const api::HistoryService* previous)
+    : state_(std::make_shared<State>(executor, devices, std::move(options), std::move(publish), history, previous)) {}
 
 CalibrationManager::~CalibrationManager() { shutdown(); }
 
@@ -821,6 +817,22 @@ Result<json> CalibrationManager::solve(const std::string& device, SensorKind sen
     }
     const json solution_json = formats::solution_to_json(solution);
 
+    // The previous calibration is looked up before this run is recorded, so it is never the run itself.
+    json drift = nullptr;
+    std::optional<Error> drift_problem;
+    if (s.previous) {
+      const std::string recording_text = formats::write_recording(recorded);
+      api::PreviousCalibrationQuery q;
+      q.device_id = recorded.device.id;
+      q.sensor = std::string(sensors::sensor_api_name(recorded.sensor));
+      if (const auto code = recorded.device.range_of(recorded.sensor)) q.range_code = int(*code);
+      q.method = std::string(calibration::method_name(method));
+      q.output_unit = solution.output_unit;
+      q.recording = &recording_text;
+      if (auto d = api::drift_against_previous(*s.previous, solution, q)) drift = std::move(*d);
+      else drift_problem = d.error();
+    }
+
     std::optional<int64_t> history_id;
     std::optional<Error> history_problem;
     if (s.history) {
@@ -863,7 +875,9 @@ Result<json> CalibrationManager::solve(const std::string& device, SensorKind sen
                    {"method", calibration::method_name(method)},
                    {"range_code", app.range_code},
                    {"solution", solution_json},
+                   {"drift", std::move(drift)},
                    {"app", app_to_json(app)}};
+    if (drift_problem) result["drift_error"] = formats::error_to_json(*drift_problem);
     if (!recording_path.empty()) result["recording"] = recording_path;
     if (history_id) result["history_id"] = *history_id;
     if (history_problem) result["history_error"] = formats::error_to_json(*history_problem);

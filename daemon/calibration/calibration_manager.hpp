@@ -25,6 +25,7 @@
 
 #include "api/calibration_service.hpp"
 #include "api/dispatcher.hpp"
+#include "api/history_methods.hpp"
 #include "api/history_sink.hpp"
 #include "core/procedure/procedure.hpp"
 
@@ -46,8 +47,11 @@ using EventPublisher = std::function<void(std::string_view device, nlohmann::jso
 class CalibrationManager final : public api::CalibrationService {
  public:
   // `history` may be null (no history store): solved runs are then only recorded as files.
+  // `previous` is where a solve looks up the previous calibration for its drift (the same
+  // history, read); null: every drift is null.
   CalibrationManager(const boost::asio::any_io_executor& executor, api::DeviceService& devices,
-                     CalibrationOptions options, EventPublisher publish, api::HistorySink* history = nullptr);
+                     CalibrationOptions options, EventPublisher publish, api::HistorySink* history = nullptr,
+                     const api::HistoryService* previous = nullptr);
   ~CalibrationManager() override;
   CalibrationManager(const CalibrationManager&) = delete;
   CalibrationManager& operator=(const CalibrationManager&) = delete;

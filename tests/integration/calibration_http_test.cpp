@@ -141,6 +141,42 @@ TEST_F(CalibrationOverHttp, SixFacesSolvedWrittenAndCheckedAgainstTheTruth) {
   EXPECT_TRUE(resolved.is_object()) << resolved.dump().substr(0, 400);
 }
 
+// Two calibrations of the same sensor: the second's drift is against the first (a lab's
+// repeatability figure), small for a device that did not change; history.get says the same.
+TEST_F(CalibrationOverHttp, TheSecondCalibrationComparesWithTheFirst) {
+  start({"shimmer3-ls016"});
+  const CalibrationScript s = script(0);
+  ASSERT_EQ(s.ok("device.connect", json::object())["state"], "connected");
+  ASSERT_EQ(s.ok("device.startStreaming", json::object())["state"], "streaming");
+  std::vector<json> solved;
+  for (int take = 0; take < 2; ++take) {
+    ASSERT_TRUE(s.ok("calibration.start", {{"sensor", "lnAccel"}}).is_object());
+    s.accel_faces("lnAccel");
+    solved.push_back(s.ok("calibration.solve", {{"sensor", "lnAccel"}, {"method", "best"}}));
+    ASSERT_TRUE(solved.back().contains("history_id")) << solved.back().dump().substr(0, 400);
+  }
+  EXPECT_TRUE(solved[0].contains("drift"));
+  EXPECT_TRUE(solved[0]["drift"].is_null()) << solved[0]["drift"].dump();
+  const json drift = solved[1]["drift"];
+  ASSERT_TRUE(drift.is_object()) << solved[1].dump().substr(0, 600);
+  EXPECT_EQ(drift["previous"]["history_id"], solved[0]["history_id"]);
+  EXPECT_EQ(drift["previous"]["method"], "best");
+  EXPECT_EQ(drift["offset"]["unit"], "m/s^2");
+  EXPECT_LT(drift["offset"]["norm"].get<double>(), 0.05) << drift.dump();
+  EXPECT_LT(drift["sensitivity_percent"]["max_abs"].get<double>(), 0.5) << drift.dump();
+  EXPECT_LT(drift["alignment_deg"]["rotation"].get<double>(), 0.5) << drift.dump();
+  EXPECT_TRUE(drift["exceeds_uncertainty"].is_boolean()) << drift.dump();  // best estimates its uncertainty
+  EXPECT_EQ(ok("history.get", {{"id", solved[1]["history_id"]}})["drift"], drift);
+
+  // The Shimmer method on the second run: no earlier Shimmer calibration, so the first run's
+  // best estimate (not the second run's: the same recording is no calibration of its own);
+  // no uncertainty, so "exceeds" is unknown.
+  const json shimmer = s.ok("calibration.solve", {{"sensor", "lnAccel"}, {"method", "shimmer"}});
+  ASSERT_TRUE(shimmer["drift"].is_object()) << shimmer.dump().substr(0, 600);
+  EXPECT_EQ(shimmer["drift"]["previous"]["history_id"], solved[0]["history_id"]);
+  EXPECT_TRUE(shimmer["drift"]["exceeds_uncertainty"].is_null()) << shimmer["drift"].dump();
+}
+
 // Step "face" as the dashboard uses it: whichever face is up among those not captured yet
 // (faces = pending_steps), recorded under the face's name; on an edge between two faces it
 // waits and says so, and captures the face the device is then laid on.

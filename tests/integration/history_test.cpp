@@ -11,8 +11,10 @@
 #include <cstdio>
 #include <fstream>
 
+#include "api/history_methods.hpp"
 #include "core/calibration/side_by_side.hpp"
 #include "core/calibration/solver.hpp"
+#include "core/formats/parameter_ini.hpp"
 #include "core/formats/recording.hpp"
 #include "core/formats/solution_json.hpp"
 #include "daemon/storage/history_store.hpp"
@@ -137,14 +139,42 @@ TEST(HistoryOverHttp, ANewerSchemaStopsTheStartWithAClearError) {
   EXPECT_NE(d.log().find("schema version 9"), std::string::npos) << d.log();
 }
 
+TEST(HistoryOverHttp, ExportGivesTheRecordingAndTheParameterFile) {
+  DaemonProcess d({});
+  const auto ids = seed(d, {"lnaccel", "gyro"});
+  ASSERT_TRUE(d.start()) << d.log();
+  const json x = call(d.port(), "history.export", {{"id", ids[1]}});
+  ASSERT_TRUE(x.contains("result")) << x.dump().substr(0, 400);
+  const json& r = x["result"];
+  const auto gyro = load_sample("gyro");
+  EXPECT_EQ(r["recording"]["text"], formats::write_recording(gyro));
+  const std::string name = r["recording"]["filename"].get<std::string>();
+  EXPECT_NE(name.find("_gyro_"), std::string::npos) << name;
+  EXPECT_NE(name.find("_h" + std::to_string(ids[1]) + ".jsonl"), std::string::npos) << name;
+  auto ini = formats::read_parameter_file(r["ini"]["text"].get<std::string>());
+  ASSERT_TRUE(ini.ok()) << ini.error().message;
+  ASSERT_EQ(ini->file.sets.size(), 1u);
+  const json got = call(d.port(), "history.get", {{"id", ids[1]}});
+  ASSERT_TRUE(got.contains("result")) << got.dump().substr(0, 300);
+  EXPECT_EQ(ini->file.sets[0].parameters, *formats::parameters_from_json(got["result"]["solution"]["parameters"]));
+  EXPECT_EQ(ini->file.sets[0].provenance.history_id, ids[1]);
+  // Two different sensors: nothing to compare with.
+  EXPECT_TRUE(got["result"].contains("drift"));
+  EXPECT_TRUE(got["result"]["drift"].is_null());
+
+  const json missing = call(d.port(), "history.export", {{"id", 999}});
+  EXPECT_EQ(missing["error"]["data"]["code"], "historyNotFound") << missing.dump();
+  EXPECT_FALSE(missing["error"]["data"].value("hint", "").empty());
+}
+
 struct CliOutput {
   int status = -1;
   std::string out;
 };
 
-CliOutput run_cli(const std::string& args) {
+CliOutput run_cli(const std::string& args, bool with_stderr = false) {
   const std::string cmd = (std::filesystem::path(SHIMMERCAL_BINARY_DIR) / "cli" / "shimmercal").string() + " " + args +
-                          " 2>/dev/null";
+                          (with_stderr ? " 2>&1" : " 2>/dev/null");
   CliOutput o;
   FILE* p = popen(cmd.c_str(), "r");
   if (!p) return o;
