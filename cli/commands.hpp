@@ -21,6 +21,8 @@ class Args {
   std::optional<std::string> take(std::string_view name);
   std::vector<std::string> take_all(std::string_view name);
   bool take_flag(std::string_view name);
+  // The first argument when it is no option (a subcommand: `params export ...`), taken; else empty.
+  std::string take_subcommand();
   // Positionals left after taking every option; usage error when options remain unknown.
   std::vector<std::string> rest();
   const std::string& error() const { return error_; }
@@ -33,6 +35,13 @@ class Args {
 int run_solve(Args& args);
 int run_simulate(Args& args);
 int run_history(Args& args);
+int run_params(Args& args);
 void print_help(std::string_view topic);
+
+// The daemon's history file, as `history` and `params export --history` find it: --db FILE
+// (`history` also takes the older spelling --file FILE), or --state-dir DIR (DIR/history.sqlite);
+// neither: the state directory shimmercald takes from the environment ($STATE_DIRECTORY under
+// systemd). Empty, with `usage_error` set, when none of them says where it is.
+std::string history_file_from_args(Args& args, std::string& usage_error);
 
 }  // namespace shimmercal::cli

@@ -50,9 +50,31 @@ void print_list(const api::HistoryPage& page) {
 
 }  // namespace
 
-int run_history(Args& args) {
+std::string history_file_from_args(Args& args, std::string& usage_error) {
   const auto state_dir = args.take("state-dir");
-  const auto file = args.take("file");
+  auto file = args.take("db");
+  if (const auto older = args.take("file")) {
+    if (file) {
+      usage_error = "give --db FILE once (--file is its older spelling)";
+      return {};
+    }
+    file = older;
+  }
+  if (state_dir && file) {
+    usage_error = "give either --state-dir DIR or --db FILE";
+    return {};
+  }
+  if (file) return *file;
+  if (state_dir) return storage::history_path(*state_dir);
+  if (const std::string from_env = storage::state_dir_from_environment(); !from_env.empty())
+    return storage::history_path(from_env);
+  usage_error = "give --state-dir DIR (shimmercald's --state-dir) or --db FILE";
+  return {};
+}
+
+int run_history(Args& args) {
+  std::string location_error;
+  const std::string history_file = history_file_from_args(args, location_error);
   const auto device = args.take("device");
   const auto sensor = args.take("sensor");
   const auto limit = args.take("limit");
@@ -63,12 +85,12 @@ int run_history(Args& args) {
   const auto rest = args.rest();
   if (!args.error().empty()) return usage(args.error());
   if (rest.empty()) return usage("give a subcommand: list, show ID or resolve ID");
-  if (state_dir.has_value() == file.has_value()) return usage("give either --state-dir DIR or --file FILE");
+  if (history_file.empty()) return usage(location_error);
   const std::string& sub = rest[0];
 
   storage::HistoryOpenOptions options;
   options.read_only = true;
-  auto store = storage::HistoryStore::open(file ? *file : storage::history_path(*state_dir), options);
+  auto store = storage::HistoryStore::open(history_file, options);
   if (!store) return fail(store.error());
 
   if (sub == "list") {

@@ -1,5 +1,6 @@
-// shimmercal: the offline command line. Solves run recordings without a device and makes
-// synthetic recordings from the emulator's model.
+// shimmercal: the offline command line. Solves run recordings without a device, makes
+// synthetic recordings from the emulator's model, reads the daemon's history and parameter
+// files, and talks to a running daemon for a connected device's parameter files.
 #include <cstdio>
 #include <string_view>
 
@@ -50,6 +51,13 @@ bool Args::take_flag(std::string_view name) {
   return false;
 }
 
+std::string Args::take_subcommand() {
+  if (items_.empty() || items_.front().rfind("--", 0) == 0) return {};
+  std::string sub = items_.front();
+  items_.erase(items_.begin());
+  return sub;
+}
+
 std::vector<std::string> Args::rest() {
   for (const auto& a : items_)
     if (a.rfind("--", 0) == 0 && error_.empty()) error_ = "unknown option " + a;
@@ -57,7 +65,7 @@ std::vector<std::string> Args::rest() {
 }
 
 void print_help(std::string_view topic) {
-  if (topic != "solve" && topic != "simulate" && topic != "history") topic = {};
+  if (topic != "solve" && topic != "simulate" && topic != "history" && topic != "params") topic = {};
   if (topic.empty())
     std::puts("shimmercal: offline calibration of Shimmer IMUs from run recordings\n");
   if (topic.empty() || topic == "solve") {
@@ -93,22 +101,58 @@ void print_help(std::string_view topic) {
 )");
   }
   if (topic.empty() || topic == "history") {
-    std::puts(R"(shimmercal history list [--device ID] [--sensor S] [--limit N] [--before ID] [--json] (--state-dir DIR | --file FILE)
-shimmercal history show ID [--recording] (--state-dir DIR | --file FILE)
-shimmercal history resolve ID [--method shimmer|best|both] (--state-dir DIR | --file FILE)
+    std::puts(R"(shimmercal history list [--device ID] [--sensor S] [--limit N] [--before ID] [--json] [--state-dir DIR | --db FILE]
+shimmercal history show ID [--recording] [--state-dir DIR | --db FILE]
+shimmercal history resolve ID [--method shimmer|best|both] [--state-dir DIR | --db FILE]
 
-  Reads shimmercald's calibration history (DIR/history.sqlite) read-only; the daemon may be
-  running. list: newest first, --before ID pages back. show: the entry as JSON (history.get),
-  or with --recording only its run recording, for `shimmercal solve`. resolve: solves the
-  stored run again and prints the solutions side by side with the stored one (JSON, as
-  history.resolve).
+  Reads shimmercald's calibration history (DIR/history.sqlite, or the file FILE; --file FILE
+  is the older spelling of --db) read-only; the daemon may be running. Without either, the
+  state directory shimmercald takes from the environment ($STATE_DIRECTORY under systemd).
+  list: newest first, --before ID pages back. show: the entry as JSON (history.get, with its
+  drift against the previous calibration), or with --recording only its run recording, for
+  `shimmercal solve`. resolve: solves the stored run again and prints the solutions side by
+  side with the stored one (JSON, as history.resolve).
+)");
+  }
+  if (topic.empty() || topic == "params") {
+    std::puts(R"(shimmercal params defaults [--hardware H]... [--out DIR]
+shimmercal params check FILE [--hardware H]
+shimmercal params export --history ID [--state-dir DIR | --db FILE] [--out FILE]
+shimmercal params export --device ID [--sensor S]... [--ranges current|all] [--source app|device] [--out FILE] [DAEMON]
+shimmercal params import --device ID FILE [--sensor S]... [--override-hardware] [DAEMON]
+shimmercal params get --device ID [--sensor S] [--source device|app|defaults] [DAEMON]
+
+  Calibration parameter files (.ini, shimmercal-parameters/1, docs/formats.md).
+
+  defaults  the datasheet defaults of every sensor and range (the manual's
+            ShimmerX_default.ini): one hardware to standard output, or the files of the
+            hardware named (all without --hardware) into DIR.
+            H: shimmer2, shimmer2r, shimmer3 (old IMU chips), shimmer3-newimu
+  check     reads and validates FILE and prints its sets and warnings; with --hardware,
+            also whether it loads into that hardware. Exit 1 with the line, key and what is
+            wrong when it is invalid.
+  export    --history ID: a history entry's parameters, without a daemon (the history is
+            opened read-only; DIR and FILE as for shimmercal history).
+            --device ID: a connected device's parameters from a running shimmercald
+            (params.exportIni): its sensors (or those named), at the current range or every
+            range the application holds, from the application or the device (the daemon's
+            default without --source).
+  import    loads FILE into the application's parameters of a connected device
+            (params.importIni); nothing is written to the device until params.writeToDevice.
+            --override-hardware loads a file made for other hardware or chips.
+  get       a device's parameters as JSON (params.get; source device by default).
+
+  DAEMON: --url http://HOST:PORT (default http://127.0.0.1:8750) and, when the daemon
+  needs one, the token: --token-file FILE, or the environment variable SHIMMERCAL_TOKEN.
+  Standard output without --out.
 )");
   }
   if (topic.empty()) {
-    std::puts(R"(shimmercal --help | shimmercal help [solve|simulate|history] | shimmercal --version
+    std::puts(R"(shimmercal --help | shimmercal help [solve|simulate|history|params] | shimmercal --version
 
 Exit status: 0 when at least one method produced a solution (or the command succeeded),
-1 when nothing was solved or an input could not be read, 2 on a usage error.)");
+1 when nothing was solved, an input could not be read or is invalid, or the daemon refused
+the call, 2 on a usage error.)");
   }
 }
 
@@ -139,6 +183,8 @@ int main(int argc, char** argv) {
   if (command == "solve") return run_solve(args);
   if (command == "simulate") return run_simulate(args);
   if (command == "history") return run_history(args);
-  std::fprintf(stderr, "shimmercal: unknown command \"%s\" (solve, simulate, history, help, --version)\n", argv[1]);
+  if (command == "params") return run_params(args);
+  std::fprintf(stderr, "shimmercal: unknown command \"%s\" (solve, simulate, history, params, help, --version)\n",
+               argv[1]);
   return kExitUsage;
 }

@@ -187,10 +187,9 @@ class HistoryHandle final : public api::HistorySink, public api::HistoryService 
   std::unique_ptr<storage::HistoryStore> store_;
 };
 
-// systemd's StateDirectory= exports the path (possibly several, colon-separated).
+// systemd's StateDirectory= exports the path.
 void resolve_state_dir(std::string& dir) {
-  if (!dir.empty()) return;
-  if (const char* env = std::getenv("STATE_DIRECTORY")) dir = std::string(env).substr(0, std::string(env).find(':'));
+  if (dir.empty()) dir = storage::state_dir_from_environment();
 }
 
 Result<void> prepare_state_dir(const std::string& dir) {

@@ -4,6 +4,7 @@
 #include <sqlite3.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <string_view>
@@ -287,6 +288,13 @@ struct HistoryStore::Statements {
 
 std::string history_path(const std::string& state_dir) {
   return (std::filesystem::path(state_dir) / kHistoryFileName).string();
+}
+
+std::string state_dir_from_environment() {
+  const char* env = std::getenv("STATE_DIRECTORY");
+  if (!env) return {};
+  const std::string dirs = env;
+  return dirs.substr(0, dirs.find(':'));
 }
 
 Result<std::unique_ptr<HistoryStore>> HistoryStore::open(const std::string& path, const HistoryOpenOptions& options,

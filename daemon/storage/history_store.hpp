@@ -72,4 +72,9 @@ class HistoryStore final : public api::HistorySink, public api::HistoryService {
 // `<state_dir>/history.sqlite`.
 std::string history_path(const std::string& state_dir);
 
+// The state directory shimmercald takes when none is configured: the first path of systemd's
+// $STATE_DIRECTORY (StateDirectory=, possibly several, colon-separated); empty when unset.
+// The daemon and the command line find the history the same way.
+std::string state_dir_from_environment();
+
 }  // namespace shimmercal::storage

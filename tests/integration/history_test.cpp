@@ -11,6 +11,8 @@
 #include <cstdio>
 #include <fstream>
 
+#include <sys/stat.h>
+
 #include "api/history_methods.hpp"
 #include "core/calibration/side_by_side.hpp"
 #include "core/calibration/solver.hpp"
@@ -221,6 +223,144 @@ TEST(HistoryCli, ListShowResolveWhileTheFileIsOpenForWriting) {
   EXPECT_EQ(run_cli("history list --state-dir " + (d.dir() / "nowhere").string()).status, 1);
   EXPECT_EQ(run_cli("history show seven" + where).status, 2);
   EXPECT_EQ(run_cli("history list").status, 2);
+}
+
+// `shimmercal params export --history` is the parameter file of history.export, from the
+// file read-only, without a daemon.
+TEST(HistoryCli, ParamsExportOfAHistoryEntry) {
+  DaemonProcess d({});  // only for its temporary directory; not started
+  const auto ids = seed(d, {"lnaccel", "mag"});
+  const std::string where = " --state-dir " + state_of(d).string();
+  auto store = storage::HistoryStore::open(storage::history_path(state_of(d).string()));
+  ASSERT_TRUE(store.ok());
+  for (const int64_t id : ids) {
+    const CliOutput o = run_cli("params export --history " + std::to_string(id) + where);
+    ASSERT_EQ(o.status, 0) << o.out;
+    auto exported = api::export_history_entry(**store, id);
+    ASSERT_TRUE(exported.ok());
+    EXPECT_EQ(o.out, (*exported)["ini"]["text"].get<std::string>());
+    auto read = formats::read_parameter_file(o.out);
+    ASSERT_TRUE(read.ok()) << read.error().message;
+    auto stored = formats::solution_from_json((*store)->get(id, false)->solution);
+    ASSERT_TRUE(stored.ok());
+    ASSERT_EQ(read->file.sets.size(), 1u);
+    EXPECT_EQ(read->file.sets[0].parameters, stored->parameters);  // bit-exact
+  }
+  const std::filesystem::path out = d.dir() / "entry.ini";
+  CliOutput o = run_cli("params export --history " + std::to_string(ids[0]) + " --db " +
+                        storage::history_path(state_of(d).string()) + " --out " + out.string());
+  ASSERT_EQ(o.status, 0) << o.out;
+  EXPECT_TRUE(o.out.empty());
+  EXPECT_TRUE(formats::read_parameter_file(read_text(out)).ok());
+  o = run_cli("params export --history 999" + where, true);
+  EXPECT_EQ(o.status, 1);
+  EXPECT_NE(o.out.find("no entry 999"), std::string::npos) << o.out;
+  EXPECT_NE(o.out.find("hint:"), std::string::npos) << o.out;
+  // The daemon's state directory from the environment, as shimmercald finds it under systemd.
+  EXPECT_EQ(run_cli("params export --history " + std::to_string(ids[0]) + " extra" + where).status, 2);
+  const std::string env = "STATE_DIRECTORY=" + state_of(d).string() + " ";
+  const std::string cmd = env + (std::filesystem::path(SHIMMERCAL_BINARY_DIR) / "cli" / "shimmercal").string() +
+                          " params export --history " + std::to_string(ids[0]) + " > /dev/null 2>&1";
+  EXPECT_EQ(WEXITSTATUS(std::system(cmd.c_str())), 0);
+}
+
+// `shimmercal params` through a running daemon: the CLI's own HTTP client, the token, the
+// daemon's errors with their hints.
+class ParamsThroughTheDaemon : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    token_dir_ = make_temp_dir("params-token");
+    token_file_ = token_dir_ / "token";
+    std::ofstream(token_file_) << token_ << "\n";
+    ::chmod(token_file_.c_str(), 0600);
+    daemon_ = std::make_unique<DaemonProcess>(
+        std::vector<std::string>{"--simulate", "1", "--simulate-profiles", "shimmer3-ls016-newimu", "--simulate-fast",
+                                 "--token-file", token_file_.string()});
+    ASSERT_TRUE(daemon_->start()) << daemon_->log();
+    const json connected = rpc({"device.connect", {{"device", "sim-1"}}});
+    ASSERT_TRUE(connected.contains("result")) << connected.dump().substr(0, 400);
+  }
+  void TearDown() override {
+    daemon_.reset();
+    std::error_code ec;
+    std::filesystem::remove_all(token_dir_, ec);
+  }
+  json rpc(const std::pair<std::string, json>& call) {
+    const HttpReply r = rpc_post(daemon_->port(),
+                                 {{"jsonrpc", "2.0"}, {"id", 1}, {"method", call.first}, {"params", call.second}},
+                                 {{"Authorization", "Bearer " + token_}});
+    return r.json_body();
+  }
+  std::string url() const { return " --url http://127.0.0.1:" + std::to_string(daemon_->port()); }
+  std::string with_token() const { return url() + " --token-file " + token_file_.string(); }
+  bool has_method(const std::string& name) {
+    const HttpReply r = http_request(daemon_->port(), http::verb::get, "/openrpc.json");
+    for (const auto& m : r.json_body().value("methods", json::array()))
+      if (m.value("name", "") == name) return true;
+    return false;
+  }
+
+  const std::string token_ = "params-test-token-0123456789";
+  std::filesystem::path token_dir_, token_file_;
+  std::unique_ptr<DaemonProcess> daemon_;
+};
+
+TEST_F(ParamsThroughTheDaemon, GetGoesThroughTheClientWithTheToken) {
+  CliOutput o = run_cli("params get --device sim-1 --source defaults" + with_token(), true);
+  ASSERT_EQ(o.status, 0) << o.out;
+  const json direct = rpc({"params.get", {{"device", "sim-1"}, {"source", "defaults"}}});
+  ASSERT_TRUE(direct.contains("result")) << direct.dump().substr(0, 300);
+  EXPECT_EQ(json::parse(o.out), direct["result"]);
+  o = run_cli("params get --device sim-1 --sensor gyro" + with_token());
+  ASSERT_EQ(o.status, 0) << o.out;
+  EXPECT_EQ(json::parse(o.out), rpc({"params.get", {{"device", "sim-1"}, {"sensor", "gyro"}}})["result"]);
+
+  // The token from the environment.
+  const std::string cmd = "SHIMMERCAL_TOKEN=" + token_ + " " +
+                          (std::filesystem::path(SHIMMERCAL_BINARY_DIR) / "cli" / "shimmercal").string() +
+                          " params get --device sim-1" + url() + " > /dev/null 2>&1";
+  EXPECT_EQ(WEXITSTATUS(std::system(cmd.c_str())), 0);
+
+  // Errors: the daemon's message and hint, exit 1.
+  o = run_cli("params get --device sim-1" + url(), true);  // no token
+  EXPECT_EQ(o.status, 1) << o.out;
+  EXPECT_NE(o.out.find("hint: send the header Authorization: Bearer TOKEN"), std::string::npos) << o.out;
+  o = run_cli("params get --device nobody" + with_token(), true);
+  EXPECT_EQ(o.status, 1) << o.out;
+  EXPECT_NE(o.out.find("nobody"), std::string::npos) << o.out;
+  EXPECT_NE(o.out.find("hint:"), std::string::npos) << o.out;
+}
+
+// params.exportIni and params.importIni come from another branch; these run once the daemon
+// has them and are skipped (saying so) before.
+TEST_F(ParamsThroughTheDaemon, ExportAndImportAConnectedDevicesFile) {
+  if (!has_method("params.exportIni") || !has_method("params.importIni"))
+    GTEST_SKIP() << "this shimmercald has no params.exportIni / params.importIni yet";
+  const std::filesystem::path file = token_dir_ / "sim-1.ini";
+  CliOutput o = run_cli("params export --device sim-1 --ranges all --source device --out " + file.string() +
+                        with_token(), true);
+  ASSERT_EQ(o.status, 0) << o.out;
+  auto read = formats::read_parameter_file(read_text(file));
+  ASSERT_TRUE(read.ok()) << read.error().message;
+  EXPECT_FALSE(read->file.sets.empty());
+  o = run_cli("params export --device sim-1 --sensor gyro" + with_token());
+  ASSERT_EQ(o.status, 0) << o.out;
+  read = formats::read_parameter_file(o.out);
+  ASSERT_TRUE(read.ok()) << read.error().message;
+  for (const auto& set : read->file.sets) EXPECT_EQ(set.sensor, sensors::SensorKind::Gyro);
+
+  o = run_cli("params import --device sim-1 " + file.string() + with_token(), true);
+  ASSERT_EQ(o.status, 0) << o.out;
+  EXPECT_NE(o.out.find("loaded "), std::string::npos) << o.out;
+  EXPECT_NE(o.out.find(", active"), std::string::npos) << o.out;
+  // A file for other chips is refused, and loads with the override.
+  const std::filesystem::path other = token_dir_ / "old-imu.ini";
+  ASSERT_EQ(run_cli("params defaults --hardware shimmer3 > " + other.string()).status, 0);
+  o = run_cli("params import --device sim-1 " + other.string() + with_token(), true);
+  EXPECT_EQ(o.status, 1) << o.out;
+  EXPECT_NE(o.out.find("hint:"), std::string::npos) << o.out;
+  o = run_cli("params import --device sim-1 " + other.string() + " --override-hardware" + with_token(), true);
+  EXPECT_EQ(o.status, 0) << o.out;
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <filesystem>
@@ -11,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "core/formats/parameter_ini.hpp"
 #include "core/formats/solution_json.hpp"
 #include "core/sim/metrics.hpp"
 
@@ -27,9 +29,10 @@ struct Output {
   std::string out;
 };
 
-// Runs the binary with `args` (already shell-quoted where needed), stdout captured.
-Output run(const std::string& args) {
-  const std::string cmd = kBinary.string() + " " + args + " 2>/dev/null";
+// Runs the binary with `args` (already shell-quoted where needed), stdout captured (and
+// stderr with it when `with_stderr`).
+Output run(const std::string& args, bool with_stderr = false) {
+  const std::string cmd = kBinary.string() + " " + args + (with_stderr ? " 2>&1" : " 2>/dev/null");
   Output o;
   FILE* p = popen(cmd.c_str(), "r");
   if (!p) return o;
@@ -154,6 +157,159 @@ TEST(Cli, VersionNamesTheProgramAndTheRecordingFormat) {
     EXPECT_EQ(o.out.rfind("shimmercal ", 0), 0u) << o.out;
     EXPECT_NE(o.out.find("(recordings shimmercal-recording/1)"), std::string::npos) << o.out;
   }
+}
+
+// ---- shimmercal params: the offline subcommands ----
+
+namespace formats = shimmercal::formats;
+
+struct TempDir {
+  TempDir() : path(fs::temp_directory_path() / ("shimmercal-params-" + std::to_string(getpid()))) {
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() { fs::remove_all(path); }
+  fs::path path;
+};
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// Every set of `a` equal to `b`'s, bit for bit (no golden files: the library's own defaults).
+void expect_same_sets(const formats::ParameterFile& a, const formats::ParameterFile& b) {
+  EXPECT_EQ(a.device.hardware, b.device.hardware);
+  ASSERT_EQ(a.sets.size(), b.sets.size());
+  for (std::size_t i = 0; i < a.sets.size(); ++i) {
+    EXPECT_EQ(a.sets[i].sensor, b.sets[i].sensor) << i;
+    EXPECT_EQ(a.sets[i].range_code, b.sets[i].range_code) << i;
+    EXPECT_EQ(a.sets[i].parameters, b.sets[i].parameters) << i;
+    EXPECT_EQ(a.sets[i].provenance.method, b.sets[i].provenance.method) << i;
+  }
+}
+
+const char* const kHardwareNames[][2] = {{"shimmer2", "Shimmer2_default.ini"},
+                                         {"shimmer2r", "Shimmer2r_default.ini"},
+                                         {"shimmer3", "Shimmer3_oldIMU_default.ini"},
+                                         {"shimmer3-newimu", "Shimmer3_newIMU_default.ini"}};
+
+const formats::DefaultParameterFile& library_default(const std::string& file_name) {
+  static const auto files = formats::default_parameter_files();
+  for (const auto& f : files)
+    if (f.file_name == file_name) return f;
+  throw std::runtime_error("no default file " + file_name);
+}
+
+TEST(CliParams, DefaultsOfOneHardwareToStandardOutput) {
+  for (const auto& [name, file_name] : kHardwareNames) {
+    const Output o = run(std::string("params defaults --hardware ") + name);
+    ASSERT_EQ(o.status, 0) << name;
+    auto read = formats::read_parameter_file(o.out);
+    ASSERT_TRUE(read.ok()) << name << ": " << read.error().message;
+    EXPECT_TRUE(read->warnings.empty()) << name;
+    expect_same_sets(read->file, library_default(file_name).file);
+    EXPECT_EQ(o.out, formats::write_parameter_file(library_default(file_name).file)) << name;
+  }
+}
+
+TEST(CliParams, DefaultsIntoADirectory) {
+  TempDir dir;
+  const fs::path out = dir.path / "defaults";  // created when missing
+  Output o = run("params defaults --out " + out.string());
+  ASSERT_EQ(o.status, 0) << o.out;
+  for (const auto& [name, file_name] : kHardwareNames) {
+    ASSERT_TRUE(fs::exists(out / file_name)) << file_name;
+    auto read = formats::read_parameter_file(slurp(out / file_name));
+    ASSERT_TRUE(read.ok()) << file_name;
+    expect_same_sets(read->file, library_default(file_name).file);
+    EXPECT_NE(o.out.find((out / file_name).string()), std::string::npos) << o.out;
+  }
+  // Only the hardware named.
+  const fs::path two = dir.path / "two";
+  o = run("params defaults --hardware shimmer2r --hardware shimmer3-newimu --out " + two.string());
+  ASSERT_EQ(o.status, 0);
+  std::size_t files = 0;
+  for (const auto& e : fs::directory_iterator(two)) files += e.is_regular_file() ? 1 : 0;
+  EXPECT_EQ(files, 2u);
+  EXPECT_TRUE(fs::exists(two / "Shimmer2r_default.ini"));
+}
+
+TEST(CliParams, CheckPrintsTheSetsAndRefusesAnInvalidFileNamingTheLine) {
+  TempDir dir;
+  const fs::path good = dir.path / "good.ini";
+  std::ofstream(good) << formats::write_parameter_file(library_default("Shimmer3_newIMU_default.ini").file);
+  Output o = run("params check " + good.string());
+  ASSERT_EQ(o.status, 0) << o.out;
+  EXPECT_NE(o.out.find("[lnAccel ±2 g (code 0)] method datasheet"), std::string::npos) << o.out;
+  EXPECT_NE(o.out.find("LSM303AHTR"), std::string::npos) << o.out;
+  o = run("params check " + good.string() + " --hardware shimmer3-newimu");
+  EXPECT_EQ(o.status, 0) << o.out;
+  EXPECT_NE(o.out.find("loads into Shimmer3_newIMU_default.ini"), std::string::npos) << o.out;
+  // The new IMU's chips are not the old one's.
+  o = run("params check " + good.string() + " --hardware shimmer3", true);
+  EXPECT_EQ(o.status, 1) << o.out;
+  EXPECT_NE(o.out.find("hint:"), std::string::npos) << o.out;
+
+  // A zero sensitivity: line, key and what is wrong.
+  std::string text = slurp(good);
+  const auto at = text.find("sensitivity = ");
+  ASSERT_NE(at, std::string::npos);
+  const auto line = std::size_t(std::count(text.begin(), text.begin() + long(at), '\n')) + 1;
+  text.replace(at, text.find('\n', at) - at, "sensitivity = 0 1 1");
+  const fs::path bad = dir.path / "bad.ini";
+  std::ofstream(bad) << text;
+  o = run("params check " + bad.string(), true);
+  EXPECT_EQ(o.status, 1);
+  EXPECT_NE(o.out.find("line " + std::to_string(line) + ":"), std::string::npos) << o.out;
+  EXPECT_NE(o.out.find("sensitivity"), std::string::npos) << o.out;
+
+  // An unknown key is a warning, not an error.
+  std::ofstream(bad) << slurp(good) << "[lnAccel ±2 g]\n";  // a section given twice: an error
+  EXPECT_EQ(run("params check " + bad.string()).status, 1);
+  text = slurp(good);
+  text.insert(text.find("[device]\n") + 9, "colour = blue\n");
+  std::ofstream(bad, std::ios::trunc) << text;
+  o = run("params check " + bad.string());
+  EXPECT_EQ(o.status, 0) << o.out;
+  EXPECT_NE(o.out.find("warning unknownParameterKey"), std::string::npos) << o.out;
+  EXPECT_EQ(run("params check " + (dir.path / "missing.ini").string()).status, 1);
+}
+
+TEST(CliParams, UsageErrors) {
+  EXPECT_EQ(run("params").status, 2);
+  EXPECT_EQ(run("params frobnicate").status, 2);
+  EXPECT_EQ(run("params defaults").status, 2);  // neither one hardware nor a directory
+  EXPECT_EQ(run("params defaults --hardware shimmer2 --hardware shimmer3").status, 2);
+  EXPECT_EQ(run("params defaults --hardware shimmer9").status, 2);
+  EXPECT_EQ(run("params defaults --hardware shimmer2 extra").status, 2);
+  EXPECT_EQ(run("params check").status, 2);
+  EXPECT_EQ(run("params check a.ini --hardware shimmer9").status, 2);
+  EXPECT_EQ(run("params export").status, 2);
+  EXPECT_EQ(run("params export --history seven --db /nonexistent").status, 2);
+  EXPECT_EQ(run("params export --history 1 --device sim-1 --db /nonexistent").status, 2);
+  EXPECT_EQ(run("params export --device sim-1 --ranges some").status, 2);
+  EXPECT_EQ(run("params import --device sim-1").status, 2);
+  EXPECT_EQ(run("params import a.ini").status, 2);
+  EXPECT_EQ(run("params get --device sim-1 --sensor thermometer").status, 2);
+  EXPECT_EQ(run("params get --device sim-1 --frobnicate").status, 2);
+  // A history file that does not exist is a failure, not a usage error.
+  EXPECT_EQ(run("params export --history 1 --db /nonexistent/history.sqlite").status, 1);
+  const Output help = run("params --help");
+  EXPECT_EQ(help.status, 0);
+  EXPECT_NE(help.out.find("shimmercal params defaults"), std::string::npos);
+  EXPECT_NE(help.out.find("--token-file"), std::string::npos);
+  EXPECT_EQ(help.out.find("shimmercal solve RECORDING"), std::string::npos);  // the topic only
+  EXPECT_NE(run("--help").out.find("shimmercal params import"), std::string::npos);
+}
+
+TEST(CliParams, ADaemonThatIsNotThereIsAFailureThatSaysSo) {
+  // Port 9 (discard) on loopback: nobody listens in a test environment.
+  const Output o = run("params get --device sim-1 --url http://127.0.0.1:9", true);
+  EXPECT_EQ(o.status, 1) << o.out;
+  EXPECT_NE(o.out.find("shimmercald at http://127.0.0.1:9"), std::string::npos) << o.out;
+  EXPECT_NE(o.out.find("hint:"), std::string::npos) << o.out;
+  EXPECT_EQ(run("params get --device sim-1 --url ftp://x").status, 2);
 }
 
 }  // namespace
