@@ -189,10 +189,9 @@ class HistoryHandle final : public api::HistorySink, public api::HistoryService 
   std::unique_ptr<storage::HistoryStore> store_;
 };
 
-// systemd's StateDirectory= exports the path (possibly several, colon-separated).
+// systemd's StateDirectory= exports the path.
 void resolve_state_dir(std::string& dir) {
-  if (!dir.empty()) return;
-  if (const char* env = std::getenv("STATE_DIRECTORY")) dir = std::string(env).substr(0, std::string(env).find(':'));
+  if (dir.empty()) dir = storage::state_dir_from_environment();
 }
 
 Result<void> prepare_state_dir(const std::string& dir) {
@@ -236,7 +235,7 @@ struct Daemon::Impl {
           if (event.value("type", "") == "appParameters") publisher->app_parameters_changed(std::string(device));
           hub.publish_event(device, std::move(event));
         },
-        &history);
+        &history, &history);
     publisher->use_app_parameters([this](const std::string& device) { return calibration->app_parameters(device); });
     app_parameter_source = api::make_app_parameter_source(*device_manager, *calibration);
     app_parameters = app_parameter_source.get();
