@@ -293,13 +293,6 @@ class ParamsThroughTheDaemon : public ::testing::Test {
   }
   std::string url() const { return " --url http://127.0.0.1:" + std::to_string(daemon_->port()); }
   std::string with_token() const { return url() + " --token-file " + token_file_.string(); }
-  bool has_method(const std::string& name) {
-    const HttpReply r = http_request(daemon_->port(), http::verb::get, "/openrpc.json");
-    for (const auto& m : r.json_body().value("methods", json::array()))
-      if (m.value("name", "") == name) return true;
-    return false;
-  }
-
   const std::string token_ = "params-test-token-0123456789";
   std::filesystem::path token_dir_, token_file_;
   std::unique_ptr<DaemonProcess> daemon_;
@@ -331,11 +324,7 @@ TEST_F(ParamsThroughTheDaemon, GetGoesThroughTheClientWithTheToken) {
   EXPECT_NE(o.out.find("hint:"), std::string::npos) << o.out;
 }
 
-// params.exportIni and params.importIni come from another branch; these run once the daemon
-// has them and are skipped (saying so) before.
 TEST_F(ParamsThroughTheDaemon, ExportAndImportAConnectedDevicesFile) {
-  if (!has_method("params.exportIni") || !has_method("params.importIni"))
-    GTEST_SKIP() << "this shimmercald has no params.exportIni / params.importIni yet";
   const std::filesystem::path file = token_dir_ / "sim-1.ini";
   CliOutput o = run_cli("params export --device sim-1 --ranges all --source device --out " + file.string() +
                         with_token(), true);
@@ -359,8 +348,17 @@ TEST_F(ParamsThroughTheDaemon, ExportAndImportAConnectedDevicesFile) {
   o = run_cli("params import --device sim-1 " + other.string() + with_token(), true);
   EXPECT_EQ(o.status, 1) << o.out;
   EXPECT_NE(o.out.find("hint:"), std::string::npos) << o.out;
+  // With the override, the whole file still needs ranges the device's chips have: the old
+  // magnetometer's ±1.3 Ga is not one of the new one's, and the error names its line.
   o = run_cli("params import --device sim-1 " + other.string() + " --override-hardware" + with_token(), true);
+  EXPECT_EQ(o.status, 1) << o.out;
+  EXPECT_NE(o.out.find("line "), std::string::npos) << o.out;
+  EXPECT_NE(o.out.find("±1.3 Ga"), std::string::npos) << o.out;
+  // The gyroscope's ranges are the same on both chips: it loads.
+  o = run_cli("params import --device sim-1 " + other.string() + " --sensor gyro --override-hardware" + with_token(),
+              true);
   EXPECT_EQ(o.status, 0) << o.out;
+  EXPECT_NE(o.out.find("gyro"), std::string::npos) << o.out;
 }
 
 }  // namespace
