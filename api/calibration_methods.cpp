@@ -321,7 +321,9 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
           "device, begin step face with faces [that face]: it waits until the device lies still on it. For other "
           "static steps, a script waits until judged and still are true and last_moved_s is later than "
           "device_time_s was when the motion started; a motion that does not move the device (the face already "
-          "up) never changes last_moved_s, so compare the attitude first.",
+          "up) never changes last_moved_s, so compare the attitude first. solutions: the last "
+          "calibration.solve result of each method of this run ({shimmer, best}), as it was replied, so a "
+          "client that comes back finds them.",
       .params = Schema::object(device_and_sensor()),
       .result = document(),
       .errors = {"deviceNotFound", "runNotFound"},

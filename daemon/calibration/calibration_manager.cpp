@@ -145,6 +145,9 @@ struct Run {
   std::optional<calibration::Solution> solution;
   std::optional<int64_t> history_id;
   std::string recording_path;  // empty without a state directory
+  // The last calibration.solve result of each method ("shimmer", "best"), as it was replied:
+  // a client that reloads (the dashboard) shows the solutions side by side again.
+  std::map<std::string, json> solve_results;
 
   // Recording writes happen off the device strand; the newest wins.
   std::mutex save_mutex;
@@ -471,6 +474,7 @@ struct CalibrationManager::State : std::enable_shared_from_this<State> {
       j["active_step"] = std::move(a);
     }
     if (run.solution) j["solution"] = formats::solution_to_json(*run.solution);
+    if (!run.solve_results.empty()) j["solutions"] = run.solve_results;
     if (run.history_id) j["history_id"] = *run.history_id;
     if (!run.recording_path.empty()) j["recording"] = run.recording_path;
     if (run.aborted) j["aborted"] = formats::error_to_json(*run.aborted);
@@ -896,6 +900,10 @@ Result<json> CalibrationManager::solve(const std::string& device, SensorKind sen
     if (!recording_path.empty()) result["recording"] = recording_path;
     if (history_id) result["history_id"] = *history_id;
     if (history_problem) result["history_error"] = formats::error_to_json(*history_problem);
+    {
+      std::lock_guard lock(run->mutex);
+      run->solve_results[std::string(calibration::method_name(method))] = result;
+    }
     return result;
   });
 }

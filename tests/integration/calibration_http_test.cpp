@@ -175,6 +175,13 @@ TEST_F(CalibrationOverHttp, TheSecondCalibrationComparesWithTheFirst) {
   ASSERT_TRUE(shimmer["drift"].is_object()) << shimmer.dump().substr(0, 600);
   EXPECT_EQ(shimmer["drift"]["previous"]["history_id"], solved[0]["history_id"]);
   EXPECT_TRUE(shimmer["drift"]["exceeds_uncertainty"].is_null()) << shimmer["drift"].dump();
+
+  // The run's status keeps the last result of each method, as replied: a client that comes
+  // back (a reloaded dashboard) shows both solutions again.
+  const json status = s.ok("calibration.status", {{"sensor", "lnAccel"}});
+  ASSERT_TRUE(status.contains("solutions")) << status.dump().substr(0, 400);
+  EXPECT_EQ(status["solutions"]["shimmer"], shimmer);
+  EXPECT_EQ(status["solutions"]["best"], solved[1]);
 }
 
 // Step "face" as the dashboard uses it: whichever face is up among those not captured yet
