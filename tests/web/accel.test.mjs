@@ -188,6 +188,19 @@ test('six faces by only moving the device (automatic capture, shuffled order)', 
     await until(async () => (await page.locator('.solution[data-method="best"]').getAttribute('data-applied')) === 'true', { what: 'the best estimate applied' });
     assert.equal(await page.locator('.run-state').getAttribute('data-run-state'), 'applied');
     assert.match(await page.locator('.run-state').textContent(), /best estimate is the application’s parameters/);
+    // The second calibration of this accelerometer: each solution says how far it moved from
+    // the first.
+    const drift = page.locator('[data-testid="solution-drift-best"]');
+    await drift.waitFor();
+    assert.notEqual(await drift.getAttribute('data-drift'), 'none');
+    assert.match(await drift.locator('caption').textContent(), /^Change from the previous calibration \(run \d+/);
+    const bestOffset = await page.locator('[data-testid="solution-params-best"] td[data-param="offset"][data-i="0"] .value').textContent();
+    // A reload finds both solutions again (the run's status keeps them), still applied.
+    await page.reload();
+    await page.locator('.solution[data-method="shimmer"] table.params-table').waitFor({ timeout: 20000 });
+    await page.locator('.solution[data-method="best"] table.params-table').waitFor();
+    assert.equal(await page.locator('[data-testid="solution-params-best"] td[data-param="offset"][data-i="0"] .value').textContent(), bestOffset);
+    await until(async () => (await page.locator('.solution[data-method="best"]').getAttribute('data-applied')) === 'true', { what: 'the best estimate shown as applied after the reload' });
     assert.deepEqual(page.errors, []);
   } finally {
     await page.context().close();

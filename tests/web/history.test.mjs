@@ -1,6 +1,7 @@
 // The History view against the real daemon: a low-noise accelerometer run made over HTTP in
 // the set-up (the emulator's control channel moves the device face by face) and solved
-// several times, so the list has more than a page; the view lists the runs with their
+// several times, then a second run, so the list has more than a page and the newest runs a
+// previous calibration to compare with; the view lists the runs with their
 // quality and warnings, pages, filters, shows a run's detail, re-solves it with both methods
 // beside the stored solution, and exports its recording as a .jsonl download.
 import { test, before, after } from 'node:test';
@@ -41,16 +42,23 @@ async function move(command) {
 before(async () => {
   daemon = await new Daemon({ devices: 1, profiles: ['shimmer3-ls016'], fast: true }).start();
   await call('device.connect', { device: DEV });
-  await call('calibration.start', { device: DEV, sensor: 'lnAccel' });
-  for (const face of ['x+', 'x-', 'y+', 'y-', 'z+', 'z-']) {
-    await move(`face 0 ${face}`);
-    const r = await call('calibration.beginStep', { device: DEV, sensor: 'lnAccel', step: face });
-    assert.equal(r.completed, true, `${face}: ${JSON.stringify(r).slice(0, 300)}`);
-  }
+  // Two runs: the first solved many times, the second once, so the newest entries have a
+  // previous calibration from another run to be compared with.
+  const sixFaces = async () => {
+    await call('calibration.start', { device: DEV, sensor: 'lnAccel' });
+    for (const face of ['x+', 'x-', 'y+', 'y-', 'z+', 'z-']) {
+      await move(`face 0 ${face}`);
+      const r = await call('calibration.beginStep', { device: DEV, sensor: 'lnAccel', step: face });
+      assert.equal(r.completed, true, `${face}: ${JSON.stringify(r).slice(0, 300)}`);
+    }
+  };
+  await sixFaces();
   // Each solve is a history entry: alternate the methods, the newest one best.
-  for (let i = SOLVES - 1; i >= 0; i--) {
+  for (let i = SOLVES - 1; i >= 1; i--) {
     await call('calibration.solve', { device: DEV, sensor: 'lnAccel', method: i % 2 === 0 ? 'best' : 'shimmer' });
   }
+  await sixFaces();
+  await call('calibration.solve', { device: DEV, sensor: 'lnAccel', method: 'best' });
   browser = await launchBrowser();
 });
 
@@ -150,14 +158,38 @@ test('a run\'s detail, re-solved with both methods beside the stored solution, a
     page.waitForEvent('download', { timeout: 30000 }),
     detail.getByRole('button', { name: 'Export recording (.jsonl)' }).click(),
   ]);
-  assert.match(download.suggestedFilename(), new RegExp(`^shimmercal-sim-1-lnAccel-run${id}-\\d{4}-\\d{2}-\\d{2}\\.jsonl$`));
+  // Named by the daemon (history.export): device, sensor, date and run.
+  const recordingName = download.suggestedFilename();
+  assert.match(recordingName, /sim-1/);
+  assert.match(recordingName, /lnAccel/);
+  assert.match(recordingName, new RegExp(`${id}\\D.*\\.jsonl$|${id}\\.jsonl$`));
   const file = readFileSync(await download.path(), 'utf8');
   const header = JSON.parse(file.slice(0, file.indexOf('\n')));
   assert.equal(header.format, 'shimmercal-recording/1');
   assert.equal(header.sensor, 'lnAccel');
   assert.equal(header.device.id, DEV);
   assert.ok(file.split('\n').some((l) => l.startsWith('{"type":"step","step":"z-"')), 'the recording holds the steps');
-  await detail.getByText(/^✓ Saved shimmercal-sim-1-lnAccel-run\d+-[\d-]+\.jsonl \(\d+ KB\)/).waitFor();
+  await detail.getByText(`✓ Saved ${recordingName} (`).waitFor();
+
+  // The solution as a parameter file: the stored parameters, the run's id as provenance.
+  const [iniDownload] = await Promise.all([
+    page.waitForEvent('download', { timeout: 30000 }),
+    detail.getByRole('button', { name: 'Export parameters (.ini)' }).click(),
+  ]);
+  assert.match(iniDownload.suggestedFilename(), /\.ini$/);
+  const ini = readFileSync(await iniDownload.path(), 'utf8');
+  assert.match(ini, /^\[device\]$/m);
+  assert.match(ini, /^\[lnAccel ±2 g\]$/m);
+  assert.match(ini, new RegExp(`^history_id\\s*=\\s*${id}$`, 'm'));
+  const iniOffsets = ini.match(/^offset\s*=\s*(.+)$/m)[1].trim().split(/\s+/).map(Number);
+  for (let i = 0; i < 3; i++) assert.ok(Math.abs(iniOffsets[i] - offsets[i]) < 0.1, `offset ${i}: file ${iniOffsets[i]}, view ${offsets[i]}`);
+  await detail.getByText(`✓ Saved ${iniDownload.suggestedFilename()}, a parameter file`).waitFor();
+
+  // The second run compared with the first: the change from the previous calibration.
+  const drift = detail.locator('[data-testid="history-drift"]');
+  await drift.waitFor();
+  assert.match(await drift.locator('caption').textContent(), /^Change from the previous calibration \(run \d+/);
+  assert.notEqual(await drift.getAttribute('data-drift'), 'none');
   assert.deepEqual(page.errors, []);
   await page.context().close();
 });

@@ -90,7 +90,7 @@ export function deviceLabel(device, id = device?.id) {
 // range (the daemon's `drift`): a lab's repeatability figure. Each change says whether it
 // is larger than the solution's own uncertainty (null: no uncertainty to compare with).
 export function driftTable(drift, { testid = 'drift' } = {}) {
-  if (!drift) return h('p', { class: 'note', 'data-testid': testid, 'data-drift': 'none' }, 'No earlier calibration of this sensor at this range in the history: nothing to compare with.');
+  if (!drift) return h('p', { class: 'note', 'data-testid': testid, 'data-drift': 'none' }, 'No earlier calibration of this sensor at this range, from another run, in the history: nothing to compare with yet.');
   const sign = (x, d) => (typeof x === 'number' && Number.isFinite(x) ? `${x > 0 ? '+' : ''}${x.toFixed(d)}` : '–');
   const verdict = (exceeds) => (exceeds === true ? h('span', { class: 'badge differs' }, 'more than its uncertainty')
     : exceeds === false ? h('span', { class: 'badge done' }, 'within its uncertainty') : h('span', { class: 'note' }, 'no uncertainty to compare'));

@@ -8,7 +8,8 @@ import { h, replace, text } from '../dom.js';
 import { state } from '../store.js';
 import { go, SENSORS } from '../router.js';
 import { SENSOR_LABEL, SENSOR_SHORT, SENSITIVITY_UNIT, num, when, ago } from '../format.js';
-import { Outcome, runAction, errorBox } from '../components.js';
+import { Outcome, runAction, errorBox, driftTable } from '../components.js';
+import { saveTextFile } from '../files.js';
 
 export const title = (r) => (r.device ? `History · ${r.device}` : 'History');
 
@@ -55,9 +56,6 @@ function headline(entry) {
 }
 function sensorWords(sensor) {
   return SENSOR_LABEL[sensor] || SENSOR_LABEL[sensor === 'accel' ? 'lnAccel' : sensor] || sensor;
-}
-function safeName(s) {
-  return String(s).replace(/[^A-Za-z0-9._-]+/g, '_').replace(/^_+|_+$/g, '') || 'device';
 }
 
 function warningList(warnings) {
@@ -321,23 +319,26 @@ export function mount(root, { app, route }) {
     const compareEl = h('div', {});
     const resolveBtn = h('button', { type: 'button', class: 'primary', 'data-action': 'resolve' }, 'Re-solve with both methods');
     const exportBtn = h('button', { type: 'button', 'data-action': 'export' }, 'Export recording (.jsonl)');
+    const iniBtn = h('button', { type: 'button', 'data-action': 'export-ini', disabled: !g.solution?.parameters }, 'Export parameters (.ini)');
     resolveBtn.addEventListener('click', () => runAction(resolveBtn, localOutcome, async () => {
       const res = await app.rpc.call('history.resolve', { id: g.id, method: 'both' }, { timeoutMs: 120000 });
       replace(compareEl, comparison(g.sensor, res));
     }, { busyText: 'Solving…' }));
-    exportBtn.addEventListener('click', () => runAction(exportBtn, localOutcome, async () => {
-      const full = await app.rpc.call('history.get', { id: g.id, samples: true }, { timeoutMs: 120000 });
-      if (typeof full.recording !== 'string') throw Object.assign(new Error('the daemon sent no recording for this run'), { hint: 'the history entry may be damaged; see the daemon log' });
-      const day = (g.created_at || '').slice(0, 10);
-      const name = `shimmercal-${safeName(g.device.id)}-${g.sensor}-run${g.id}${day ? `-${day}` : ''}.jsonl`;
-      const url = URL.createObjectURL(new Blob([full.recording], { type: 'application/x-ndjson' }));
-      const a = h('a', { href: url, download: name, hidden: true });
-      document.body.append(a);
-      a.click();
-      a.remove();
-      setTimeout(() => URL.revokeObjectURL(url), 30000);
-      return { name, bytes: full.recording.length };
-    }, { busyText: 'Preparing…', okText: (x) => `Saved ${x.name} (${Math.max(1, Math.round(x.bytes / 1024))} KB), a shimmercal-recording/1 file: shimmercal solve reads it as it is.` }));
+    // history.export gives the recording and the solution as a parameter file, named by the
+    // daemon (device, sensor, range, date, run).
+    const exportFile = (which) => runAction(which === 'ini' ? iniBtn : exportBtn, localOutcome, async () => {
+      const files = await app.rpc.call('history.export', { id: g.id }, { timeoutMs: 120000 });
+      const f = files?.[which];
+      if (!f || typeof f.text !== 'string') {
+        throw Object.assign(new Error(which === 'ini' ? 'the daemon sent no parameter file for this run' : 'the daemon sent no recording for this run'),
+          { hint: 'the history entry may be damaged; see the daemon log' });
+      }
+      return saveTextFile(f.filename, f.text, which === 'ini' ? 'text/plain' : 'application/x-ndjson');
+    }, { busyText: 'Preparing…', okText: (x) => (which === 'ini'
+      ? `Saved ${x.name}, a parameter file: Load from file on the Device view reads it.`
+      : `Saved ${x.name} (${Math.max(1, Math.round(x.bytes / 1024))} KB), a shimmercal-recording/1 file: shimmercal solve reads it as it is.`) });
+    exportBtn.addEventListener('click', () => exportFile('recording'));
+    iniBtn.addEventListener('click', () => exportFile('ini'));
 
     const sol = g.solution || {};
     const steps = (g.steps || []).map((s) => `${s.step} (${s.samples} samples)`).join(', ');
@@ -354,10 +355,11 @@ export function mount(root, { app, route }) {
         h('dt', {}, 'Run by'), h('dd', {}, g.client || '–'),
         h('dt', {}, 'Steps'), h('dd', { 'data-steps': String((g.steps || []).length) }, steps || '–'),
         h('dt', {}, 'Recording'), h('dd', {}, `${g.recording_format || 'unknown format'}, ${g.recording_bytes ? `${Math.max(1, Math.round(g.recording_bytes / 1024))} KB` : 'size unknown'}`)),
-      h('div', { class: 'actions' }, resolveBtn, exportBtn),
+      h('div', { class: 'actions' }, resolveBtn, exportBtn, iniBtn),
       localOutcome.el,
       sol.error ? [h('h3', {}, 'The stored result is an error'), errorBox(sol.error)] : null,
       sol.parameters ? [h('h3', {}, 'Parameters'), paramsTable(g.sensor, sol)] : null,
+      sol.parameters ? [h('h3', {}, 'Change from the previous calibration'), driftTable(g.drift, { testid: 'history-drift' })] : null,
       sol.quality?.length ? [h('h3', {}, 'Quality'),
         h('table', { class: 'hist-quality', id: 'history-quality' },
           h('caption', { class: 'visually-hidden' }, 'Quality figures of the stored solution'),

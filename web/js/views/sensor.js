@@ -672,6 +672,16 @@ export function mount(root, { app, device, sensor }) {
     paramsTimer = setTimeout(() => refreshParams().catch(() => {}), 120);
   }
 
+  // The run's status keeps the last solve of each method: after a reload (or when another
+  // browser solved) the solutions appear again, as they were replied.
+  function adoptRunSolutions(run) {
+    if (!run?.solutions || state.solutions.get(key)?.run === run.run) return;
+    const entry = (m) => (run.solutions[m] ? { result: run.solutions[m] } : null);
+    state.solutions.set(key, { run: run.run, shimmer: entry('shimmer'), best: entry('best'), written: null });
+    renderSolutions();
+    renderStage();
+  }
+
   // ---- layout ----------------------------------------------------------------------------
   root.append(
     h('section', { class: 'panel sensor-run', 'aria-labelledby': `run-title-${sensor}` },
@@ -702,6 +712,7 @@ export function mount(root, { app, device, sensor }) {
 
   return {
     update(s, keys) {
+      if (keys.has('runs')) adoptRunSolutions(s.runs.get(key));
       if (keys.has('runs') || keys.has('devices')) {
         const run = s.runs.get(key);
         const d = s.devices.get(device);
