@@ -10,7 +10,7 @@
 #include "core/calibration/run.hpp"
 #include "core/formats/parameter_units.hpp"
 #include "core/formats/solution_json.hpp"
-#include "core/protocol/calibration_block.hpp"
+#include "core/protocol/device_representation.hpp"
 
 namespace shimmercal::api {
 namespace {
@@ -76,9 +76,11 @@ const protocol::StoredCalibration* stored(const DeviceSnapshot& s, SensorKind se
   return nullptr;
 }
 
-bool same_on_device(const calibration::CalibrationParameters& app, const calibration::CalibrationParameters& device,
-                    SensorKind sensor, sensors::Hardware hw) {
-  const auto stored = protocol::as_stored_on_device(app, sensor, hw);
+// The device holds what params.writeToDevice stores for the app parameters (the same chooser),
+// so a successful write reads as the same and anything else, per-number rounding included, as
+// different.
+bool same_on_device(const AppParameters& app, const calibration::CalibrationParameters& device, sensors::Hardware hw) {
+  const auto stored = protocol::as_stored_on_device(app.parameters, app.sensor, hw, app.output_unit);
   return stored && *stored == device;  // values the device cannot hold differ
 }
 
@@ -144,11 +146,10 @@ Result<json> parameters_document(const DeviceSnapshot& snap, const std::vector<A
         e["origin"] = "datasheet";
       }
       // The manual's blue display: app and device differ (unknown device values differ). The
-      // device holds whole counts and hundredths, so the app values are compared at that
-      // resolution: after a successful write they are the same.
+      // device holds whole counts and hundredths, so the app values are compared with their
+      // best representation there: after a successful write they are the same.
       e["differs_from_device"] =
-          in_app && (!on_device || !same_on_device(in_app->parameters, on_device->parameters, sensor,
-                                                   snap.description->hardware));
+          in_app && (!on_device || !same_on_device(*in_app, on_device->parameters, snap.description->hardware));
     }
     if (e["parameters"].is_object()) e["units"] = formats::parameter_units_json(sensor, output_unit);
     entries.push_back(std::move(e));
@@ -174,7 +175,7 @@ struct WriteChain {
       return;
     }
     const AppParameters& a = self->writes[i];
-    ParameterWrite w{a.sensor, RangeRequest{std::nullopt, a.range_code}, a.parameters};
+    ParameterWrite w{a.sensor, RangeRequest{std::nullopt, a.range_code}, a.parameters, a.output_unit};
     self->devices.write_parameters(self->device, w, self->caller, [self, i](Result<WriteReport> r) {
       if (!r) {
         Error e = r.error();
@@ -182,11 +183,13 @@ struct WriteChain {
         self->respond.error(e);
         return;
       }
-      self->written.push_back({{"sensor", sensors::sensor_api_name(r->stored.sensor)},
-                               {"range_code", r->stored.range_code},
-                               {"method", r->method},
-                               {"parameters", formats::parameters_to_json(r->stored.parameters)},
-                               {"units", formats::parameter_units_json(r->stored.sensor)}});
+      json entry = {{"sensor", sensors::sensor_api_name(r->stored.sensor)},
+                    {"range_code", r->stored.range_code},
+                    {"method", r->method},
+                    {"parameters", formats::parameters_to_json(r->stored.parameters)},
+                    {"units", formats::parameter_units_json(r->stored.sensor)}};
+      add_storage_report(entry, r->stored.sensor, *r, self->writes[i].predicted);
+      self->written.push_back(std::move(entry));
       step(self, i + 1);
     });
   }
@@ -320,7 +323,13 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
           "method: `shimmer` (the manual's procedure) or `best` (best estimate, the default). The parameters "
           "become the application's parameters of that sensor at the run's range (params.get source app); "
           "params.writeToDevice stores them. The run is kept as a recording in the state directory and in the "
-          "history.",
+          "history. Every solution's quality includes what storing it on the device costs: as_stored_error_rms_pct "
+          "and as_stored_error_max_pct (the calibrated vector error of the values the device will hold against the "
+          "solved ones, over every direction of g, of the local field or of 100 deg/s, in %), "
+          "as_stored_norm_error_rms_pct and as_stored_norm_error_max_pct (its |g|, |m| or rate part) and "
+          "as_stored_direction_error_rms_deg; the warning storageCostsAccuracy says when that is more than the "
+          "solution's own predicted error (without one: more than 0.2 % |g|, 0.3 % of rate, 0.5 % |m|), and "
+          "notStorable when the device cannot hold the values at all. The application keeps the full precision.",
       .params = with({optional_field("method", Schema::string().one_of({"shimmer", "best"}), "best")}),
       .result = document(),
       .errors = run_errors({"stepInProgress", "missingFace", "missingTurn", "missingStep", "insufficientData",

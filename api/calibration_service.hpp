@@ -47,6 +47,9 @@ struct AppParameters {
   std::string set_at;       // ISO 8601 UTC
   std::string run;          // the run that produced them (empty for manual entry)
   std::optional<int64_t> history_id;
+  // The solution's predicted_* figures (its own uncertainty), which a write's storage cost is
+  // compared with (storageCostsAccuracy); empty for manual entry and the Shimmer method.
+  std::vector<calibration::QualityFigure> predicted = {};
 };
 
 class CalibrationService {

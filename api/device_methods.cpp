@@ -5,6 +5,8 @@
 #include <cmath>
 
 #include "core/formats/parameter_units.hpp"
+#include "core/formats/solution_json.hpp"
+#include "core/protocol/device_representation.hpp"
 #include "core/sensors/sensor_names.hpp"
 #include "core/util/iso_time.hpp"
 
@@ -67,6 +69,19 @@ json counters_json(const DeviceCounters& c) {
           {"commands", c.commands},      {"timeouts", c.timeouts},
           {"nacks", c.nacks}};
 }
+
+}  // namespace
+
+void add_storage_report(json& entry, SensorKind sensor, const WriteReport& report,
+                        std::span<const calibration::QualityFigure> predicted) {
+  if (!report.storage) return;
+  entry["as_stored"] = formats::storage_error_to_json(*report.storage);
+  std::vector<calibration::Warning> warnings;
+  if (auto w = protocol::storage_cost_warning(sensor, *report.storage, predicted)) warnings.push_back(std::move(*w));
+  entry["warnings"] = formats::warnings_to_json(warnings);
+}
+
+namespace {
 
 json stored_json(const protocol::StoredCalibration& c, std::optional<sensors::Chip> chip) {
   json j = {{"sensor", sensors::sensor_api_name(c.sensor)},
@@ -624,9 +639,10 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
                      "to; block_state, calibrated_at); a range not read is origin unknown with a note, or "
                      "parameterSourceUnavailable when that sensor was asked for. Source defaults: the chip's "
                      "datasheet values. Source app (what the application holds: a solved run, manual entry, "
-                     "else the device's values) also differs_from_device, compared at the device's resolution "
-                     "(whole counts; alignment and gyroscope sensitivity in hundredths), so values written with "
-                     "params.writeToDevice read as the same: the manual's blue display. Units as in the manual: "
+                     "else the device's values) also differs_from_device: false only when the device holds the "
+                     "values params.writeToDevice would store for the application's parameters (their best "
+                     "representation in whole counts and hundredths), so values written read as the same: the "
+                     "manual's blue display. Units as in the manual: "
                      "offset counts, sensitivity counts per m/s^2, deg/s or Ga, alignment 3x3.",
       .params = Schema::object({
           required_field("device", device_id()),
@@ -685,8 +701,15 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
                      "of the sensors named (all by default), each at the sensor's current range (every range on "
                      "firmware with a calibration dump), one after the other, stopping at the first failure; "
                      "sensors without app parameters are skipped and listed; result {device, written, skipped}. "
-                     "Values are rounded to the device's format; out-of-format values are refused "
-                     "(parameterOutOfRange).",
+                     "The device stores whole counts (hundredths of a count per deg/s for the gyroscope) and "
+                     "alignment entries in hundredths up to 1.27: what is written is the representation whose "
+                     "calibrated output is closest to the parameters' over every direction (a row's length traded "
+                     "against its sensitivity), not each number rounded alone. Each written sensor reports as_stored "
+                     "{error_rms_pct, error_max_pct, norm_error_rms_pct, norm_error_max_pct, "
+                     "direction_error_rms_deg}: the stored values against the parameters, in % of |g|, of the field or "
+                     "of 100 deg/s, and warnings (storageCostsAccuracy when that is more than the solution's own "
+                     "predicted error, or, without one, 0.2 % |g|, 0.3 % of rate, 0.5 % |m|). Out-of-format values "
+                     "are refused (parameterOutOfRange).",
       .params = Schema::object({
           required_field("device", device_id()),
           optional_field("sensor", sensor_name()),
@@ -726,7 +749,9 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
               if (!r) return reply_error(respond, r.error());
               std::optional<sensors::Chip> chip;
               if (auto s = svc->get(device); s && s->description) chip = s->description->chips.of(r->stored.sensor);
-              respond.result({{"stored", stored_json(r->stored, chip)}, {"method", r->method}});
+              json result = {{"stored", stored_json(r->stored, chip)}, {"method", r->method}};
+              add_storage_report(result, r->stored.sensor, *r, {});
+              respond.result(std::move(result));
             });
           },
   });

@@ -49,6 +49,11 @@ Schema sensor_schema(std::string description);
 Caller caller_of(const std::shared_ptr<ClientSession>& client);
 
 nlohmann::json parameters_json(const calibration::CalibrationParameters& p);
+// What a params.writeToDevice entry says about storing: `as_stored` (the StorageError's JSON
+// form) and `warnings` (storageCostsAccuracy against `predicted`, the solution's predicted_*
+// figures, or the fixed bounds without them). Adds nothing when the report has no figures.
+void add_storage_report(nlohmann::json& entry, SensorKind sensor, const WriteReport& report,
+                        std::span<const calibration::QualityFigure> predicted);
 nlohmann::json snapshot_json(const DeviceSnapshot& s);
 // The payload of an `event` notification (without time, which the hub adds).
 nlohmann::json device_event_json(const DeviceEvent& e);

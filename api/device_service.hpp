@@ -20,6 +20,7 @@
 
 #include "core/calibration/parameters.hpp"
 #include "core/protocol/device_model.hpp"
+#include "core/protocol/device_representation.hpp"
 #include "core/protocol/discovery.hpp"
 #include "core/protocol/inquiry.hpp"
 #include "core/sensors/sensors.hpp"
@@ -148,12 +149,17 @@ struct ConfigureRequest {
 struct ParameterWrite {
   SensorKind sensor = SensorKind::LnAccel;
   std::optional<RangeRequest> range;
-  calibration::CalibrationParameters parameters;
+  calibration::CalibrationParameters parameters;  // full precision: the device stores its best representation
+  // Unit of the calibrated output ("local" or "Ga" for a magnetometer); it sets the magnitude
+  // the stored values are judged at (protocol::typical_magnitude). Empty: the sensor's own.
+  std::string output_unit = {};
 };
 
 struct WriteReport {
   protocol::StoredCalibration stored;  // what the read-back holds
   std::string method;                  // "calibrationBlock" or "calibrationDump"
+  // What the stored values cost against the parameters asked for (as_stored figures).
+  std::optional<protocol::StorageError> storage = {};
 };
 
 // ---- Samples

@@ -74,6 +74,11 @@ inline constexpr const char* kDatasheetUnknown = "datasheetUnknown";
 inline constexpr const char* kAlignmentFromDatasheet = "alignmentFromDatasheet";
 // Magnetometer samples overflowed (-4096) and were left out.
 inline constexpr const char* kMagOverflow = "magOverflow";
+// Storing the parameters on the device (its whole counts and hundredths) costs more accuracy
+// than the solution's own predicted error (core/protocol/device_representation.hpp).
+inline constexpr const char* kStorageCostsAccuracy = "storageCostsAccuracy";
+// The device's calibration block cannot hold the parameters at all (a value outside its fields).
+inline constexpr const char* kNotStorable = "notStorable";
 // A face was captured tilted (datasheet judgement); a turn did not come back to where it
 // started (closure measured by the accelerometer); the field missed some case axes.
 inline constexpr const char* kFaceTilted = "faceTilted";

@@ -6,6 +6,7 @@
 
 #include "core/calibration/best.hpp"
 #include "core/calibration/errors.hpp"
+#include "core/protocol/device_representation.hpp"
 
 namespace shimmercal::calibration {
 namespace {
@@ -41,6 +42,13 @@ Result<void> check_sensor_exists(const CalibrationRun& run) {
   return {};
 }
 
+// Every solution says what storing it on the device costs (as_stored_* figures, and the
+// storageCostsAccuracy warning when that is more than its own predicted error).
+Result<Solution> with_storage_report(Result<Solution> r, const CalibrationRun& run) {
+  if (r) protocol::report_storage(*r, run.device.hardware);
+  return r;
+}
+
 }  // namespace
 
 std::optional<sensors::SensorKind> alignment_reference_sensor(sensors::Hardware hw) {
@@ -55,8 +63,8 @@ std::optional<sensors::SensorKind> alignment_reference_sensor(sensors::Hardware 
 Result<Solution> solve(const CalibrationRun& run, Method method, const SolveContext& ctx) {
   if (auto r = check_sensor_exists(run); !r) return r.error();
   switch (method) {
-    case Method::Shimmer: return checked(solve_shimmer(run, ctx));
-    case Method::Best: return checked(solve_best(run, best_context(run, ctx)));
+    case Method::Shimmer: return with_storage_report(checked(solve_shimmer(run, ctx)), run);
+    case Method::Best: return with_storage_report(checked(solve_best(run, best_context(run, ctx))), run);
   }
   return make_error(codes::kMethodUnavailable, "unknown calibration method", "use shimmer or best");
 }

@@ -81,6 +81,14 @@ json warnings_to_json(const std::vector<calibration::Warning>& warnings) {
   return out;
 }
 
+json storage_error_to_json(const protocol::StorageError& e) {
+  return {{"error_rms_pct", e.error_rms_pct},
+          {"error_max_pct", e.error_max_pct},
+          {"norm_error_rms_pct", e.norm_error_rms_pct},
+          {"norm_error_max_pct", e.norm_error_max_pct},
+          {"direction_error_rms_deg", e.direction_error_rms_deg}};
+}
+
 json parameter_units_json(sensors::SensorKind sensor, std::string_view output_unit) {
   std::string per;
   if (output_unit == "local") {

@@ -9,6 +9,7 @@
 #include "core/calibration/run.hpp"
 #include "core/calibration/side_by_side.hpp"
 #include "core/calibration/solution.hpp"
+#include "core/protocol/device_representation.hpp"
 #include "core/util/error.hpp"
 
 namespace shimmercal::formats {
@@ -26,6 +27,9 @@ nlohmann::json error_to_json(const Error& e);
 // [{name, value, unit, description}] and [{code, message, hint}], as in a solution.
 nlohmann::json figures_to_json(const std::vector<calibration::QualityFigure>& figures);
 nlohmann::json warnings_to_json(const std::vector<calibration::Warning>& warnings);
+// {error_rms_pct, error_max_pct, norm_error_rms_pct, norm_error_max_pct, direction_error_rms_deg}:
+// what storing parameters on the device costs (the as_stored_* figures of a solution).
+nlohmann::json storage_error_to_json(const protocol::StorageError& e);
 
 // {id, hardware, firmware, rate_hz, chip?, range?}: the device and the calibrated sensor's
 // chip and range label, when known.

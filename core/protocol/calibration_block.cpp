@@ -124,7 +124,7 @@ Result<CalibrationBlock> encode_calibration_block(const CalibrationParameters& p
   return out;
 }
 
-Result<CalibrationParameters> as_stored_on_device(const CalibrationParameters& p, sensors::SensorKind sensor,
+Result<CalibrationParameters> rounded_to_device_format(const CalibrationParameters& p, sensors::SensorKind sensor,
                                                   sensors::Hardware hw) {
   auto block = encode_calibration_block(p, sensor, hw);
   if (!block) return block.error();

@@ -49,11 +49,11 @@ DecodedBlock decode_calibration_block(std::span<const uint8_t> block, sensors::S
 Result<CalibrationBlock> encode_calibration_block(const CalibrationParameters& p, sensors::SensorKind sensor,
                                                   sensors::Hardware hw);
 
-// The parameters as the device will hold them: encoded to the block and decoded again (offsets
-// and sensitivities rounded to whole counts, gyroscope sensitivities to 0.01, alignment to
-// 0.01). Comparing app parameters with the device's goes through this, so a write that
-// succeeded reads as "same". Errors as encode_calibration_block.
-Result<CalibrationParameters> as_stored_on_device(const CalibrationParameters& p, sensors::SensorKind sensor,
+// Each number rounded alone to the block's resolution: encoded and decoded again (offsets and
+// sensitivities to whole counts, gyroscope sensitivities to 0.01, alignment to 0.01). Writes do
+// not store this: they store the joint choice of device_representation.hpp
+// (as_stored_on_device), of which this is the baseline. Errors as encode_calibration_block.
+Result<CalibrationParameters> rounded_to_device_format(const CalibrationParameters& p, sensors::SensorKind sensor,
                                                   sensors::Hardware hw);
 
 }  // namespace shimmercal::protocol

@@ -75,6 +75,7 @@ json app_to_json(const AppParameters& a) {
             {"set_at", a.set_at}};
   if (!a.run.empty()) j["run"] = a.run;
   if (a.history_id) j["history_id"] = *a.history_id;
+  if (!a.predicted.empty()) j["predicted"] = formats::figures_to_json(a.predicted);
   return j;
 }
 
@@ -95,6 +96,14 @@ Result<AppParameters> app_from_json(const json& j) {
   a.set_at = j.value("set_at", "");
   a.run = j.value("run", "");
   if (j.contains("history_id") && j["history_id"].is_number_integer()) a.history_id = j["history_id"].get<int64_t>();
+  // Optional (files written before it had them): the solution's predicted errors.
+  if (j.contains("predicted") && j["predicted"].is_array()) {
+    for (const auto& f : j["predicted"]) {
+      if (!f.is_object() || !f.contains("value") || !f["value"].is_number()) continue;
+      a.predicted.push_back({f.value("name", ""), f["value"].get<double>(), f.value("unit", ""),
+                             f.value("description", "")});
+    }
+  }
   return a;
 }
 
@@ -845,6 +854,8 @@ Result<json> CalibrationManager::solve(const std::string& device, SensorKind sen
     app.parameters = solution.parameters;
     app.origin = std::string(calibration::method_name(method));
     app.output_unit = solution.output_unit;
+    for (const auto& f : solution.quality)
+      if (f.name.starts_with("predicted_")) app.predicted.push_back(f);
     app.set_at = now_iso();
     app.run = run_id;
     app.history_id = history_id;

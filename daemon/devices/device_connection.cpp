@@ -24,6 +24,7 @@
 #include "core/protocol/calib_dump.hpp"
 #include "core/protocol/channels.hpp"
 #include "core/protocol/commands.hpp"
+#include "core/protocol/device_representation.hpp"
 #include "core/protocol/device_uri.hpp"
 #include "core/protocol/responses.hpp"
 #include "core/protocol/stream_parser.hpp"
@@ -1008,7 +1009,13 @@ struct DeviceConnection::Impl : std::enable_shared_from_this<Impl> {
                                        d.firmware_label(), label(*current)),
                            fmt::format("configure the {} to {} first, then write",
                                        sensors::sensor_display_name(w.sensor), label(range)));
-    auto block = protocol::encode_calibration_block(w.parameters, w.sensor, d.hardware);
+    // The device's best representation of the parameters (the same choice as params.get's
+    // differs_from_device), not each number rounded alone.
+    auto chosen = protocol::choose_device_representation(w.parameters, w.sensor, d.hardware,
+                                                         protocol::typical_magnitude(w.sensor, w.output_unit));
+    if (!chosen) co_return chosen.error();
+    report->storage = chosen->error;
+    auto block = protocol::encode_calibration_block(chosen->parameters, w.sensor, d.hardware);
     if (!block) co_return block.error();
     Result<void> r = co_await paused([&]() { return write_block(w.sensor, range, *block, report); });
     rebuild_layout();

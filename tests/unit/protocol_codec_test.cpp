@@ -192,29 +192,29 @@ TEST(CalibrationBlock, ValuesThatDoNotFitAreErrors) {
   EXPECT_EQ(encode_calibration_block(p, SensorKind::LnAccel, Hardware::Shimmer3).error().code, "nonFinite");
 }
 
-TEST(CalibrationBlock, AsStoredOnDeviceIsTheWireResolution) {
+TEST(CalibrationBlock, RoundedToDeviceFormatIsTheWireResolution) {
   calibration::CalibrationParameters p;
   p.offset = Vec3(12.4, -7.6, 2047.5);
   p.sensitivity = Vec3(65.504, 65.516, 131.2);
   p.alignment << 0.004, -0.996, 0.013, -1, 0, 0, 0.02, 0.0149, -0.99;
-  auto q = as_stored_on_device(p, SensorKind::Gyro, Hardware::Shimmer3);
+  auto q = rounded_to_device_format(p, SensorKind::Gyro, Hardware::Shimmer3);
   ASSERT_TRUE(q.ok());
   EXPECT_EQ(q->offset, Vec3(12, -8, 2048));
   EXPECT_NEAR(q->sensitivity[0], 65.50, 1e-12);  // gyroscope: 0.01 count per deg/s
   EXPECT_NEAR(q->sensitivity[1], 65.52, 1e-12);
   EXPECT_NEAR(q->alignment(0, 1), -1.0, 1e-12);
   EXPECT_NEAR(q->alignment(2, 1), 0.01, 1e-12);
-  // What the device reads back after a write is exactly this (the comparison of params.get).
+  // Encoding and decoding gives exactly this (the baseline of the joint choice, device_representation).
   auto block = encode_calibration_block(p, SensorKind::Gyro, Hardware::Shimmer3);
   ASSERT_TRUE(block.ok());
   EXPECT_TRUE(decode_calibration_block(*block, SensorKind::Gyro, Hardware::Shimmer3).parameters == *q);
   EXPECT_FALSE(p == *q);
   // Accelerometer sensitivities: whole counts per m/s^2.
-  auto a = as_stored_on_device(p, SensorKind::LnAccel, Hardware::Shimmer3);
+  auto a = rounded_to_device_format(p, SensorKind::LnAccel, Hardware::Shimmer3);
   ASSERT_TRUE(a.ok());
   EXPECT_EQ(a->sensitivity, Vec3(66, 66, 131));
   p.offset[0] = 40000;
-  EXPECT_EQ(as_stored_on_device(p, SensorKind::LnAccel, Hardware::Shimmer3).error().code, "parameterOutOfRange");
+  EXPECT_EQ(rounded_to_device_format(p, SensorKind::LnAccel, Hardware::Shimmer3).error().code, "parameterOutOfRange");
 }
 
 TEST(CalibrationBlock, UnsetMarkersMeanDatasheetDefaults) {

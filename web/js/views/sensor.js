@@ -31,7 +31,9 @@ const KINDS = ['offset', 'sensitivity', 'alignment'];
 const KIND_LABEL = { offset: 'Offset', sensitivity: 'Sensitivity', alignment: 'Alignment' };
 
 // The device stores whole counts, and hundredths for the alignment and the gyroscope's
-// sensitivity (protocol::as_stored_on_device): values equal at that resolution are the same.
+// sensitivity: cells equal at that resolution are not marked. Whether the device holds the
+// application's parameters is the daemon's differs_from_device: a write stores their best joint
+// representation (rows need not be unit length), so cells are compared only while that is true.
 function resolution(sensor, kind) {
   if (kind === 'alignment') return 0.01;
   if (kind === 'sensitivity' && sensor === 'gyro') return 0.01;
