@@ -16,12 +16,15 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <mutex>
 #include <thread>
 
 #include "calibration_script.hpp"
 #include "control_client.hpp"
 #include "core/formats/solution_json.hpp"
+#include "core/protocol/calibration_block.hpp"
+#include "core/protocol/device_representation.hpp"
 #include "core/sim/metrics.hpp"
 #include "core/sim/random.hpp"
 #include "daemon_process.hpp"
@@ -32,6 +35,7 @@ namespace {
 
 using namespace std::chrono_literals;
 using nlohmann::json;
+using sensors::SensorKind;
 
 // A wait-idle replies when the emulator's queued motion is done (a 90 s tumble at most, sped
 // up by --simulate-fast).
@@ -133,6 +137,48 @@ TEST_F(CalibrationOverHttp, SixFacesSolvedWrittenAndCheckedAgainstTheTruth) {
   EXPECT_EQ(written["written"].size(), 1u) << written.dump();
   app = s.ok("params.get", {{"sensor", "lnAccel"}, {"source", "app"}});
   EXPECT_FALSE(app["sensors"][0]["differs_from_device"].get<bool>()) << app.dump();
+
+  // What the device holds, read back, against the emulator's truth (not the solved values):
+  // the joint choice of its integers, within 1.5 times the format's floor (the same lattice
+  // searched widely, docs/calibration.md) plus the solution's own error, and below 0.15 % of g.
+  ASSERT_EQ(written["written"].size(), 1u);
+  const json& report = written["written"][0];
+  ASSERT_TRUE(report.contains("as_stored")) << report.dump();
+  EXPECT_LT(report["as_stored"]["norm_error_rms_pct"].get<double>(), 0.15) << report.dump();
+  EXPECT_TRUE(report["warnings"].is_array()) << report.dump();
+  const auto solved = formats::parameters_from_json(app["sensors"][0]["parameters"]);
+  const auto held = formats::parameters_from_json(
+      s.ok("params.get", {{"sensor", "lnAccel"}, {"source", "device"}})["parameters"]);
+  ASSERT_TRUE(solved && held);
+  const auto chosen = protocol::as_stored_on_device(*solved, SensorKind::LnAccel, sensors::Hardware::Shimmer3, "m/s^2");
+  ASSERT_TRUE(chosen);
+  EXPECT_TRUE(*chosen == *held) << "the device holds what the chooser gives";
+  const auto floor = protocol::choose_device_representation(
+      *solved, SensorKind::LnAccel, sensors::Hardware::Shimmer3, kStandardGravity,
+      {.min_row_length = 0.4, .candidates_per_row = 32});
+  const auto rounded = protocol::rounded_to_device_format(*solved, SensorKind::LnAccel, sensors::Hardware::Shimmer3);
+  ASSERT_TRUE(floor && rounded);
+  const auto against_truth = [&](const calibration::CalibrationParameters& p) {
+    sim::Rng directions(3);
+    return sim::vector_errors(p, true_params, kStandardGravity, 1000, directions).norm_pct.rms;
+  };
+  const double held_pct = against_truth(*held), floor_pct = against_truth(floor->parameters),
+               solved_pct = against_truth(*solved), rounded_pct = against_truth(*rounded);
+  std::printf("lnAccel against the truth, %% of g RMS: solved %.4f, on the device %.4f, floor %.4f, per-number "
+              "rounding %.4f\n",
+              solved_pct, held_pct, floor_pct, rounded_pct);
+  EXPECT_LT(held_pct, 0.15);
+  EXPECT_LE(held_pct, 1.5 * floor_pct + solved_pct);
+
+  // A device that holds each number rounded alone does not hold the best representation.
+  if (!(*rounded == *held)) {
+    s.ok("params.writeToDevice", {{"sensor", "lnAccel"}, {"parameters", formats::parameters_to_json(*rounded)}});
+    app = s.ok("params.get", {{"sensor", "lnAccel"}, {"source", "app"}});
+    EXPECT_TRUE(app["sensors"][0]["differs_from_device"].get<bool>()) << app.dump();
+    s.ok("params.writeToDevice", {{"sensors", {"lnAccel"}}});
+    app = s.ok("params.get", {{"sensor", "lnAccel"}, {"source", "app"}});
+    EXPECT_FALSE(app["sensors"][0]["differs_from_device"].get<bool>()) << app.dump();
+  }
 
   // Both solves are in the history, re-solvable side by side.
   const json history = ok("history.list", {{"device", "sim-1"}});
