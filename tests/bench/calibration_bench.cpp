@@ -3,6 +3,7 @@
 //   closed forms: Ferraris, gyro W Θ^-1, min/max sphere (target <= 5 us, without averaging)
 //   whole Shimmer solvers on a run, including the averaging/integration of the samples
 //   recording write/read of a 30 s magnetometer run
+//   the stored parameters' joint choice per sensor (target < 2 ms, the whole solve's budget)
 #include <benchmark/benchmark.h>
 
 #include <vector>
@@ -10,6 +11,7 @@
 #include "core/calibration/shimmer.hpp"
 #include "core/calibration/solver.hpp"
 #include "core/formats/recording.hpp"
+#include "core/protocol/device_representation.hpp"
 #include "core/sim/procedures.hpp"
 
 namespace {
@@ -150,6 +152,30 @@ void BM_ReadRecording(benchmark::State& state) {
   state.SetBytesProcessed(int64_t(state.iterations() * text.size()));
 }
 BENCHMARK(BM_ReadRecording)->Unit(benchmark::kMillisecond);
+
+// The joint choice of the device's integers (protocol::choose_device_representation) for the
+// emulator's true parameters of each sensor: the finest lattice is the gyroscope at 250 deg/s
+// (131 counts per deg/s in hundredths). Argument: sensor, and the gyroscope's range code.
+void BM_ChooseDeviceRepresentation(benchmark::State& state) {
+  const auto sensor = static_cast<SensorKind>(state.range(0));
+  sim::ImuModel model = sim::make_shimmer3_model(1);
+  if (sensor == SensorKind::Gyro) (void)model.set_range(sensor, uint8_t(state.range(1)));
+  const CalibrationParameters truth = *model.truth(sensor);
+  const double magnitude = protocol::typical_magnitude(sensor, "local");
+  state.SetLabel(std::string(sensors::sensor_api_name(sensor)));
+  for (auto _ : state) {
+    auto r = protocol::choose_device_representation(truth, sensor, sensors::Hardware::Shimmer3, magnitude);
+    if (!r) state.SkipWithError(r.error().message.c_str());
+    benchmark::DoNotOptimize(r);
+  }
+}
+BENCHMARK(BM_ChooseDeviceRepresentation)
+    ->Args({int(SensorKind::LnAccel), 0})
+    ->Args({int(SensorKind::WrAccel), 0})
+    ->Args({int(SensorKind::Gyro), 0})
+    ->Args({int(SensorKind::Gyro), 1})
+    ->Args({int(SensorKind::Mag), 0})
+    ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 
