@@ -55,6 +55,11 @@ nlohmann::json stored_parameter_warnings(const protocol::StoredCalibration& stor
 // When the device's calibration of a range was written (its dump timestamp), ISO 8601 UTC;
 // empty when unknown.
 std::string stored_calibrated_at(const protocol::StoredCalibration& stored);
+// What a params.writeToDevice entry says about storing: `as_stored` (the StorageError's JSON
+// form) and `warnings` (storageCostsAccuracy against `predicted`, the solution's predicted_*
+// figures, or the fixed bounds without them). Adds nothing when the report has no figures.
+void add_storage_report(nlohmann::json& entry, SensorKind sensor, const WriteReport& report,
+                        std::span<const calibration::QualityFigure> predicted);
 nlohmann::json snapshot_json(const DeviceSnapshot& s);
 // The payload of an `event` notification (without time, which the hub adds).
 nlohmann::json device_event_json(const DeviceEvent& e);

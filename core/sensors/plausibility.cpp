@@ -15,15 +15,21 @@ std::optional<calibration::Warning> check_stored_plausibility(SensorKind sensor,
                                                   : 1.0 / kPlausibleSensitivityFactor;
   const double highest = kPlausibleSensitivityFactor;
   const char* axes = "xyz";
+  // The gain of sensor axis i is the length of row i of K R: the device format lets a row of
+  // the alignment be longer or shorter than 1 with the sensitivity scaled the other way (the
+  // best representation params.writeToDevice chooses does so), and that is the same gain.
+  const Mat3 gain = stored.gain_matrix();
   for (int i = 0; i < 3; ++i) {
-    const double expected = spec->defaults.sensitivity[i];
-    const double ratio = stored.sensitivity[i] / expected;
+    const double expected = spec->defaults.sensitivity[i] * spec->defaults.alignment.row(i).norm();
+    // A sensitivity the device format cannot hold (zero, negative) is no calibration either.
+    const double ratio = (stored.sensitivity[i] > 0 ? 1.0 : -1.0) * gain.row(i).norm() / expected;
     if (std::isfinite(ratio) && ratio >= lowest && ratio <= highest) continue;
     // Name the range whose datasheet value it is, when it is one: the usual cause.
     std::string looks_like;
     for (const RangeSpec& other : sc->ranges) {
       if (other.code == range_code) continue;
-      if (std::abs(stored.sensitivity[i] / other.defaults.sensitivity[i] - 1.0) < 0.02) {
+      if (std::abs(gain.row(i).norm() / (other.defaults.sensitivity[i] * other.defaults.alignment.row(i).norm()) - 1.0) <
+          0.02) {
         looks_like = fmt::format("; it is the datasheet value of the {} range", sc->range_label(other));
         break;
       }

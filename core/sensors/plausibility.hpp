@@ -16,7 +16,8 @@ namespace shimmercal::sensors {
 // The warning code of an implausible stored set.
 inline constexpr const char* kImplausibleStoredParameters = "implausibleStoredParameters";
 
-// Accepted ratio of a stored sensitivity to the datasheet value of its range. Sensitivity
+// Accepted ratio of a stored gain (sensitivity times the length of its alignment row) to the
+// datasheet value of its range. Sensitivity
 // tolerances of these chips are a few per cent (calibrations move them by up to about 10 %),
 // while neighbouring ranges differ by a factor of 2 (accelerometers, gyroscopes): 1.5 either
 // way accepts every calibration and flags every range mix-up of the inertial sensors.

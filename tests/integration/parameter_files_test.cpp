@@ -27,6 +27,7 @@
 #include "control_client.hpp"
 #include "core/formats/parameter_ini.hpp"
 #include "core/formats/solution_json.hpp"
+#include "core/protocol/device_representation.hpp"
 #include "daemon_process.hpp"
 #include "rpc_client.hpp"
 
@@ -135,16 +136,16 @@ class ParameterFiles : public ::testing::Test {
 
 calibration::CalibrationParameters params_of(const json& j) { return *formats::parameters_from_json(j); }
 
-// The device's resolution: whole counts for offsets and (accelerometer) sensitivities,
-// hundredths for the alignment.
+// What the device holds for the file's parameters: their best representation in its format
+// (whole counts, hundredths; protocol::as_stored_on_device, the chooser params.writeToDevice uses).
 void expect_same_at_device_resolution(const calibration::CalibrationParameters& file,
-                                      const calibration::CalibrationParameters& device) {
-  for (int i = 0; i < 3; ++i) {
-    EXPECT_EQ(device.offset[i], std::round(file.offset[i])) << "offset " << i;
-    EXPECT_EQ(device.sensitivity[i], std::round(file.sensitivity[i])) << "sensitivity " << i;
-    for (int k = 0; k < 3; ++k)
-      EXPECT_NEAR(device.alignment(i, k), std::round(file.alignment(i, k) * 100) / 100, 1e-9) << i << k;
-  }
+                                      const calibration::CalibrationParameters& device, sensors::SensorKind sensor,
+                                      std::string_view output_unit = {}) {
+  const auto expected = protocol::as_stored_on_device(file, sensor, sensors::Hardware::Shimmer3, output_unit);
+  ASSERT_TRUE(expected.ok()) << expected.error().message;
+  EXPECT_EQ(device.offset, expected->offset);
+  EXPECT_EQ(device.sensitivity, expected->sensitivity);
+  EXPECT_EQ(device.alignment, expected->alignment);
 }
 
 TEST_F(ParameterFiles, SolvedExportedResetImportedWrittenAndReadBack) {
@@ -192,7 +193,7 @@ TEST_F(ParameterFiles, SolvedExportedResetImportedWrittenAndReadBack) {
   on_device("params.readFromDevice");
   const json stored = on_device("params.get", {{"sensor", "lnAccel"}, {"source", "device"}});
   EXPECT_EQ(stored["source"], "stored") << stored.dump();
-  expect_same_at_device_resolution(solution, params_of(stored["parameters"]));
+  expect_same_at_device_resolution(solution, params_of(stored["parameters"]), sensors::SensorKind::LnAccel);
   EXPECT_FALSE(app_entry("lnAccel")["differs_from_device"].get<bool>());
 }
 

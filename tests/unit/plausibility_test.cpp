@@ -28,6 +28,33 @@ TEST(StoredPlausibility, DatasheetValuesAndCalibrationsPass) {
   }
 }
 
+// The best representation params.writeToDevice stores may trade a row's length against its
+// sensitivity (rows of 0.6 to 1.27): the gain is the same and so is the verdict.
+TEST(StoredPlausibility, ARowScaledAgainstItsSensitivityIsTheSameGain) {
+  for (const SensorChip& sc : all_sensor_chips()) {
+    for (const RangeSpec& r : sc.ranges) {
+      CalibrationParameters stored = r.defaults;
+      for (const double row_length : {0.6, 1.27}) {
+        stored.alignment.row(0) = r.defaults.alignment.row(0) * row_length;
+        stored.sensitivity[0] = r.defaults.sensitivity[0] / row_length;
+        EXPECT_FALSE(check_stored_plausibility(sc.sensor, sc.chip, r.code, stored))
+            << chip_name(sc.chip) << " " << sc.range_label(r) << " row length " << row_length;
+      }
+      // Another range's gain in this slot is flagged, however it is factorised.
+      if (sc.ranges.size() > 1 && sc.sensor != SensorKind::Mag) {
+        const RangeSpec& other = sc.ranges[r.code == sc.ranges[0].code ? 1 : 0];
+        stored = other.defaults;
+        stored.alignment.row(1) *= 0.7;
+        stored.sensitivity[1] /= 0.7;
+        const auto w = check_stored_plausibility(sc.sensor, sc.chip, r.code, stored);
+        if (std::abs(other.defaults.sensitivity[1] / r.defaults.sensitivity[1] - 1.0) > 0.5) {
+          EXPECT_TRUE(w) << chip_name(sc.chip) << " " << sc.range_label(r);
+        }
+      }
+    }
+  }
+}
+
 TEST(StoredPlausibility, AnotherRangesValueIsFlaggedAndNamed) {
   // LSM303AHTR: code 2 is ±4 g (836), code 3 is ±8 g (418).
   CalibrationParameters p = datasheet(SensorKind::WrAccel, Chip::LSM303AHTR, 2);
