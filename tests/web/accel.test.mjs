@@ -190,6 +190,8 @@ test('six faces by only moving the device (automatic capture, shuffled order)', 
     assert.match(await page.locator('.run-state').textContent(), /best estimate is the application’s parameters/);
     // The second calibration of this accelerometer: each solution says how far it moved from
     // the first.
+    // What storing it costs, from the daemon's as_stored figures.
+    assert.match(await page.locator('[data-testid="as-stored-best"]').textContent(), /^On the device \(whole counts and hundredths\) it reads [\d.]+ % RMS in magnitude and [\d.]+° in direction off this solution\.$/);
     const drift = page.locator('[data-testid="solution-drift-best"]');
     await drift.waitFor();
     assert.notEqual(await drift.getAttribute('data-drift'), 'none');

@@ -348,6 +348,14 @@ export function mount(root, { app, device, sensor }) {
       : h('p', { class: 'note' }, 'None.'));
     if (devP?.parameters) col.append(movement(sensor, s.parameters, devP.parameters));
     if ('drift' in res) col.append(driftTable(res.drift, { testid: `solution-drift-${m.id}` }));
+    // What storing costs: the device holds whole counts and hundredths (the daemon chooses the
+    // closest representable set); the application keeps the full precision.
+    const storedNorm = quality.find((f) => f.name === 'as_stored_norm_error_rms_pct');
+    const storedDir = quality.find((f) => f.name === 'as_stored_direction_error_rms_deg');
+    if (storedNorm) {
+      col.append(h('p', { class: 'note as-stored', 'data-testid': `as-stored-${m.id}` },
+        `On the device (whole counts and hundredths) it reads ${num(storedNorm.value, 2)} % RMS in magnitude${storedDir ? ` and ${num(storedDir.value, 2)}° in direction` : ''} off this solution.`));
+    }
     const applyBtn = h('button', { type: 'button', 'data-action': 'apply', 'data-method': m.id, disabled: applied }, applied ? `${meta.label} applied` : `Apply ${meta.name}`);
     const writeBtn = h('button', { type: 'button', class: 'primary', 'data-action': 'write', 'data-method': m.id, disabled: stored }, 'Write to device');
     applyBtn.addEventListener('click', () => runAction(applyBtn, methodOutcome[m.id], () => apply(m.id), { busyText: 'Applying…' }));
