@@ -647,10 +647,12 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
   table.add(MethodSpec{
       .name = "params.get",
       .summary = "Calibration parameters (one sensor or all) at a range (the current range when absent): app, device or defaults.",
-      .description = "{device, source, sensors: [...]}: one entry per sensor of the device (or the one asked) with "
-                     "sensor, chip, range, parameters, units and origin, built the same way for every source. With "
-                     "a sensor and source device or defaults, the reply is that entry itself, with source stored, "
-                     "datasheetDefault or defaults (the form clients have read since the first version). Source "
+      .description = "{device, source, sensors: [...]} for every source and query: one entry per sensor of the "
+                     "device (or a single entry for the sensor asked) with sensor, chip, range, parameters, units "
+                     "and origin, built the same way for every source; source is the one asked (app, device, "
+                     "defaults) and each entry's origin says where its values come from. (Until API 0.2.0 a call "
+                     "with a sensor and source device or defaults returned that entry itself, with source stored, "
+                     "datasheetDefault or defaults; read sensors[0] instead.) Source "
                      "device: what the device holds (origin stored, or datasheet for the defaults it falls back "
                      "to; block_state, calibrated_at); a range not read is origin unknown with a note, or "
                      "parameterSourceUnavailable when that sensor was asked for. Stored entries carry warnings "
@@ -671,8 +673,7 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
           optional_field("range_code", range_code()),
           optional_field("source", Schema::string().one_of({"device", "defaults", "app"}), "device"),
       }),
-      .result = Schema::object({}).allow_other_fields().describe(
-          "{device, source, sensors}; with a sensor and source device or defaults, that sensor's entry"),
+      .result = Schema::object({}).allow_other_fields().describe("{device, source, sensors}"),
       .errors = {"deviceNotFound", "notConnected", "sensorNotAvailable", "invalidRange", "parameterSourceUnavailable"},
       .handler =
           [svc, app](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
@@ -681,14 +682,7 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
             if (p["source"] != "app") {
               auto doc = device_parameters_document(*s, p["source"].get<std::string>(), p);
               if (!doc) return reply_error(respond, doc.error());
-              if (!p.contains("sensor")) return respond.result(std::move(*doc));
-              // One sensor of device or defaults: its entry itself, with `source` as this form
-              // has always said it (stored, datasheetDefault, defaults); clients read it so.
-              json entry = std::move((*doc)["sensors"][0]);
-              entry["source"] = p["source"] == "defaults" ? "defaults"
-                                : entry["origin"] == "stored" ? "stored"
-                                                              : "datasheetDefault";
-              return respond.result(std::move(entry));
+              return respond.result(std::move(*doc));
             }
             const AppParameterSource* a = app ? *app : nullptr;
             if (!a) {

@@ -10,7 +10,7 @@
 namespace shimmercal::api {
 
 // The version of the API contract (method names, parameters, results, error codes).
-inline constexpr const char* kApiVersion = "0.1.0";
+inline constexpr const char* kApiVersion = "0.2.0";
 
 nlohmann::json openrpc_document(const MethodTable& table);
 std::string api_markdown(const MethodTable& table);

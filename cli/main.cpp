@@ -140,7 +140,8 @@ shimmercal params get --device ID [--sensor S] [--source device|app|defaults] [D
   import    loads FILE into the application's parameters of a connected device
             (params.importIni); nothing is written to the device until params.writeToDevice.
             --override-hardware loads a file made for other hardware or chips.
-  get       a device's parameters as JSON (params.get; source device by default).
+  get       a device's parameters as JSON (params.get: {device, source, sensors: [...]};
+            source device by default).
 
   DAEMON: --url http://HOST:PORT (default http://127.0.0.1:8750) and, when the daemon
   needs one, the token: --token-file FILE, or the environment variable SHIMMERCAL_TOKEN.

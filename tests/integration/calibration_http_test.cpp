@@ -148,7 +148,7 @@ TEST_F(CalibrationOverHttp, SixFacesSolvedWrittenAndCheckedAgainstTheTruth) {
   EXPECT_TRUE(report["warnings"].is_array()) << report.dump();
   const auto solved = formats::parameters_from_json(app["sensors"][0]["parameters"]);
   const auto held = formats::parameters_from_json(
-      s.ok("params.get", {{"sensor", "lnAccel"}, {"source", "device"}})["parameters"]);
+      s.ok("params.get", {{"sensor", "lnAccel"}, {"source", "device"}})["sensors"][0]["parameters"]);
   ASSERT_TRUE(solved && held);
   const auto chosen = protocol::as_stored_on_device(*solved, SensorKind::LnAccel, sensors::Hardware::Shimmer3, "m/s^2");
   ASSERT_TRUE(chosen);

@@ -294,32 +294,36 @@ TEST_F(Devices, ConnectsEveryFlavourOverPtyAndTcpAndDecodesParameters) {
   ASSERT_NE(gyro, nullptr);
   EXPECT_EQ((*gyro)["source"], "stored");
   EXPECT_NEAR((*gyro)["parameters"]["sensitivity"][0].get<double>(), 65.5, 1e-9);
-  // Every sensor: {device, source, sensors: [...]}, as for source app; parameters with their
+  // {device, source, sensors: [...]} for every query, as for source app; parameters with their
   // units.
   const json all = ok("params.get", {{"device", "sim-1"}});
   EXPECT_EQ(all["source"], "device");
   EXPECT_EQ(all["sensors"].size(), 4u) << all.dump();
-  // One sensor of device or defaults: that sensor's entry.
-  const json p = ok("params.get", {{"device", "sim-1"}, {"sensor", "gyro"}});
-  json expected = all["sensors"][2];  // lnAccel, wrAccel, gyro, mag
-  expected["source"] = "stored";
-  EXPECT_EQ(p, expected) << p.dump();
+  // One sensor: the same document with that sensor's entry only.
+  const json one = ok("params.get", {{"device", "sim-1"}, {"sensor", "gyro"}});
+  EXPECT_EQ(one["device"], "sim-1");
+  EXPECT_EQ(one["source"], "device");
+  ASSERT_EQ(one["sensors"].size(), 1u) << one.dump();
+  const json& p = one["sensors"][0];
+  EXPECT_EQ(p, all["sensors"][2]) << p.dump();  // lnAccel, wrAccel, gyro, mag
+  EXPECT_EQ(p["origin"], "stored");
   EXPECT_EQ(p["parameters"], (*gyro)["parameters"]);
   EXPECT_EQ(p["parameters"]["alignment"].size(), 3u);
   EXPECT_EQ(p["units"]["sensitivity"], "counts per deg/s") << p.dump();
   EXPECT_EQ(p["units"]["offset"], "counts");
   // BtStream starts blank: the datasheet defaults are in effect and say so.
   const json blank = ok("params.get", {{"device", "sim-2"}, {"sensor", "gyro"}});
-  EXPECT_EQ(blank["source"], "datasheetDefault");
-  EXPECT_EQ(blank["origin"], "datasheet");
+  EXPECT_EQ(blank["source"], "device");
+  EXPECT_EQ(blank["sensors"][0]["origin"], "datasheet");
   const json d = ok("params.get", {{"device", "sim-1"}, {"sensor", "lnAccel"}, {"source", "defaults"}});
   EXPECT_EQ(d["source"], "defaults");
-  EXPECT_GT(d["parameters"]["sensitivity"][0].get<double>(), 0);
-  EXPECT_EQ(d["units"]["sensitivity"], "counts per m/s^2");
+  EXPECT_EQ(d["sensors"][0]["origin"], "datasheet");
+  EXPECT_GT(d["sensors"][0]["parameters"]["sensitivity"][0].get<double>(), 0);
+  EXPECT_EQ(d["sensors"][0]["units"]["sensitivity"], "counts per m/s^2");
   // "accel" is the low-noise accelerometer in every method.
-  EXPECT_EQ(ok("params.get", {{"device", "sim-1"}, {"sensor", "accel"}})["sensor"], "lnAccel");
+  EXPECT_EQ(ok("params.get", {{"device", "sim-1"}, {"sensor", "accel"}})["sensors"][0]["sensor"], "lnAccel");
   // Another range than the current one, from the dump.
-  const json wr = ok("params.get", {{"device", "sim-1"}, {"sensor", "wrAccel"}, {"range", 16}});
+  const json wr = ok("params.get", {{"device", "sim-1"}, {"sensor", "wrAccel"}, {"range", 16}})["sensors"][0];
   EXPECT_EQ(wr["range"]["full_scale"], 16);
   EXPECT_EQ(wr["range"]["unit"], "g");
   const json re = ok("params.readFromDevice", {{"device", "sim-1"}});
@@ -530,7 +534,7 @@ TEST_F(Devices, MissingAckNackAndWriteVerifyMismatchAreClearErrors) {
   // The devices still work afterwards.
   EXPECT_NEAR(ok("device.configure", {{"device", "sim-4"}, {"rate_hz", 102.4}})["rate_hz"].get<double>(), 102.4, 0.1);
   // Write-verify: the device stores something else than was written.
-  json params = ok("params.get", {{"device", "sim-1"}, {"sensor", "gyro"}})["parameters"];
+  json params = ok("params.get", {{"device", "sim-1"}, {"sensor", "gyro"}})["sensors"][0]["parameters"];
   params["offset"][0] = params["offset"][0].get<double>() + 5;
   ASSERT_TRUE(control.command("fault 0 bad-write").value("ok", false));
   e = error_of(call("params.writeToDevice", {{"device", "sim-1"}, {"sensor", "gyro"}, {"parameters", params}}));

@@ -191,8 +191,8 @@ TEST_F(ParameterFiles, SolvedExportedResetImportedWrittenAndReadBack) {
   const json written = on_device("params.writeToDevice", {{"sensors", {"lnAccel"}}});
   EXPECT_EQ(written["written"].size(), 1u) << written.dump();
   on_device("params.readFromDevice");
-  const json stored = on_device("params.get", {{"sensor", "lnAccel"}, {"source", "device"}});
-  EXPECT_EQ(stored["source"], "stored") << stored.dump();
+  const json stored = on_device("params.get", {{"sensor", "lnAccel"}, {"source", "device"}})["sensors"][0];
+  EXPECT_EQ(stored["origin"], "stored") << stored.dump();
   expect_same_at_device_resolution(solution, params_of(stored["parameters"]), sensors::SensorKind::LnAccel);
   EXPECT_FALSE(app_entry("lnAccel")["differs_from_device"].get<bool>());
 }
@@ -396,7 +396,7 @@ TEST_F(ParameterFiles, StoredDefaultsInTheWrongRangeSlotsAreFlagged) {
   // LogAndStream 0.x writes the LSM303AHTR defaults by the LSM303DLHC's range order
   // (docs/emulator.md): ±4 g holds 418, ±8 g 209, ±16 g 836; ±2 g is right.
   for (const auto& [range, flagged] : {std::pair{2.0, false}, {4.0, true}, {8.0, true}, {16.0, true}}) {
-    const json d = on_device("params.get", {{"sensor", "wrAccel"}, {"source", "device"}, {"range", range}});
+    const json d = on_device("params.get", {{"sensor", "wrAccel"}, {"source", "device"}, {"range", range}})["sensors"][0];
     ASSERT_TRUE(d.contains("warnings")) << d.dump();
     EXPECT_EQ(d["warnings"].size(), flagged ? 1u : 0u) << range << ": " << d.dump();
     if (flagged) {

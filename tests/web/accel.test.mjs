@@ -149,7 +149,7 @@ async function startRun(page) {
     assert.equal(await params.locator('td.differs').count(), 0);
     assert.equal(await page.locator('.run-state').getAttribute('data-run-state'), 'stored');
     // What the page shows as the device's is what the device holds.
-    const onDevice = await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'device' });
+    const onDevice = (await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'device' })).sensors[0];
     const shownOffset = await params.locator('[data-testid="params-device"] td[data-param="offset"] .value').allTextContents();
     assert.deepEqual(shownOffset.map(Number), onDevice.parameters.offset);
 

@@ -31,7 +31,7 @@ after(async () => {
 });
 
 const appOf = async (sensor) => (await daemon.rpc('params.get', { device: 'sim-1', sensor, source: 'app' })).sensors[0];
-const deviceOf = (sensor) => daemon.rpc('params.get', { device: 'sim-1', sensor, source: 'device' });
+const deviceOf = async (sensor) => (await daemon.rpc('params.get', { device: 'sim-1', sensor, source: 'device' })).sensors[0];
 
 // The value line `key = ...` of section `[name ...]` in a parameter file's text.
 function sectionOf(text, sensor) {
@@ -135,7 +135,7 @@ test('a file of other chips is refused until the user confirms, then loaded', as
   const other = await daemon.rpc('params.exportIni', { device: 'sim-2', sensors: ['lnAccel'] });
   await daemon.rpc('device.disconnect', { device: 'sim-2' });
   await daemon.rpc('device.release', { device: 'sim-2' }).catch(() => {});
-  const otherSet = (await daemon.rpc('params.get', { device: 'sim-2', sensor: 'lnAccel', source: 'device' })).parameters;
+  const otherSet = (await daemon.rpc('params.get', { device: 'sim-2', sensor: 'lnAccel', source: 'device' })).sensors[0].parameters;
   const before = await appOf('lnAccel');
 
   await page.getByRole('tab', { name: 'Low-noise accelerometer' }).click();

@@ -38,7 +38,7 @@ async function openForm() {
 
 test('the application beside the device, at the device resolution, in the manual units', async () => {
   await appCell('offset', 0).waitFor();
-  const device = await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'device' });
+  const device = (await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'device' })).sensors[0];
   assert.equal(Number(await deviceCell('offset', 0).locator('.value').textContent()), device.parameters.offset[0]);
   assert.equal(Number(await deviceCell('sensitivity', 2).locator('.value').textContent()), device.parameters.sensitivity[2]);
   assert.equal(Number(await deviceCell('alignment', 0, 1).locator('.value').textContent()), device.parameters.alignment[0][1]);
@@ -106,7 +106,7 @@ test('save to device: stored and read back, the marks go', async () => {
   assert.equal(await panel().locator('.differs-line').getAttribute('data-differs'), 'false');
   assert.equal(await panel().locator('td.differs').count(), 0);
   assert.equal(await deviceCell('offset', 0).locator('.value').textContent(), '2100');
-  const device = await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'device' });
+  const device = (await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'device' })).sensors[0];
   assert.equal(device.parameters.offset[0], 2100);
 });
 
@@ -133,7 +133,7 @@ test('load from device: the application takes the values the device holds', asyn
   await panel().locator('.outcome .ok-note', { hasText: 'Loaded from the device' }).waitFor({ timeout: 30000 });
   await panel().locator('.differs-line[data-differs="false"]').waitFor();
   assert.equal(await panel().locator('td.differs').count(), 0);
-  const device = await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'device' });
+  const device = (await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'device' })).sensors[0];
   const app = await daemon.rpc('params.get', { device: 'sim-1', sensor: 'lnAccel', source: 'app' });
   assert.deepEqual(app.sensors[0].parameters.offset, device.parameters.offset);
   assert.equal(await appCell('offset', 2).locator('.value').textContent(), String(device.parameters.offset[2]));

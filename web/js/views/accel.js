@@ -408,7 +408,7 @@ export function mount(el, ctx) {
       if (!d || !(d.chips && d.chips[s])) continue;
       try {
         const p = await app.rpc.call('params.get', { device, sensor: s, source: 'defaults' });
-        live.setParameters(s, p.parameters);
+        live.setParameters(s, p.sensors[0].parameters);
       } catch {
         // Without datasheet values, the device's stored parameters (device.get calibration).
         const code = d.ranges?.[s]?.code;

@@ -855,7 +855,7 @@ export function mount(root, ctx) {
     frameAsked = true;
     try {
       const r = await app.rpc.call('params.get', { device, sensor: 'mag', source: 'defaults' });
-      const p = r.parameters || {};
+      const p = r.sensors?.[0]?.parameters || {};
       const k = (p.sensitivity || []).map(Number);
       const a = p.alignment;
       if (k.length !== 3 || !k.every((x) => x > 0) || !Array.isArray(a) || a.length !== 3) throw new Error('no datasheet values');

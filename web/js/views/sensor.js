@@ -153,7 +153,7 @@ export function mount(root, { app, device, sensor }) {
   let procedure = null;
   let disposed = false;
   let appP = null; // params.get {source: app}: sensors[0]
-  let devP = null; // params.get {source: device}
+  let devP = null; // params.get {source: device}: sensors[0]
   let paramsError = null;
   let solving = null; // the method being solved
   let lastWrite = null; // parameters written from the parameters panel and read back
@@ -643,7 +643,7 @@ export function mount(root, { app, device, sensor }) {
     replace(differsBadge, differs
       ? h('span', { class: 'badge differs' }, '≠ Not on the device yet: the values marked ≠ differ from the device’s. Save to device to store them.')
       : appP ? h('span', { class: 'badge done' }, '= The device holds the application’s values.') : null);
-    const devSource = devP?.source === 'datasheetDefault' ? ' (its memory is blank: datasheet defaults)' : '';
+    const devSource = devP?.origin === 'datasheet' ? ' (its memory is blank: datasheet defaults)' : '';
     replace(paramsGrid,
       h('div', { class: 'params-side', 'data-side': 'app' },
         appP ? paramsTable(sensor, appP.parameters, { caption: 'In the application', compare: differs ? devP?.parameters : null, testid: 'params-app' }) : h('p', { class: 'note' }, 'No application parameters.')),
@@ -666,7 +666,7 @@ export function mount(root, { app, device, sensor }) {
       if (disposed) return undefined;
       if (my !== paramsSeq) return paramsLatest;
       appP = a.status === 'fulfilled' ? a.value.sensors?.[0] || null : null;
-      devP = dv.status === 'fulfilled' ? dv.value : null;
+      devP = dv.status === 'fulfilled' ? dv.value.sensors?.[0] || null : null;
       paramsError = a.status === 'rejected' ? a.reason : dv.status === 'rejected' ? dv.reason : null;
       renderParams();
       renderSolutions();
