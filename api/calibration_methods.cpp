@@ -1,6 +1,7 @@
 #include "api/calibration_methods.hpp"
 
 #include "api/device_methods.hpp"
+#include "api/result_schemas.hpp"
 
 #include <fmt/format.h>
 
@@ -33,7 +34,6 @@ Schema faces_schema() {
       .max_items(6)
       .describe("step face: the faces it accepts (absent or empty: any face)");
 }
-Schema document() { return Schema::object({}).allow_other_fields(); }
 
 SensorKind sensor_of(const json& p) { return *sensors::parse_sensor_kind(p["sensor"].get<std::string>()); }
 
@@ -246,7 +246,7 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
           "notifications (stepStarted, stepProgress, stepCompleted, stepFailed, solutionReady, runAborted) on the "
           "events topics. Returns the run's status (as calibration.status).",
       .params = Schema::object(device_and_sensor()),
-      .result = document(),
+      .result = run_status_schema(),
       .errors = run_errors({"notConnected", "sensorNotAvailable", "unsupportedSensor", "linkFailed"}),
       .requires_auth = true,
       .needs_notifications = false,
@@ -282,7 +282,7 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
                              "static steps with wait: wall-clock bound, then the step fails with stepTimeout"),
                          120),
       }),
-      .result = document(),
+      .result = step_result_schema(),
       .errors = run_errors({"unknownStep", "stepInProgress", "notStreaming", "linkLost", "wrongFace", "deviceMoved",
                             "stepTimeout", "sensorNotStreaming", "rangeChanged", "runAborted"}),
       .requires_auth = true,
@@ -310,7 +310,7 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
       .description = "A turn of less than the full circle fails with insufficientRotation, a magnetometer rotation "
                      "that did not cover the sphere with poorCoverage; the run keeps its completed steps.",
       .params = with({required_field("step", step_schema())}),
-      .result = document(),
+      .result = step_result_schema(),
       .errors = run_errors({"stepOutOfOrder", "insufficientRotation", "excessiveRotation", "poorCoverage", "magOverflow",
                             "tooFewPoses", "insufficientData"}),
       .requires_auth = true,
@@ -337,7 +337,7 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
           "calibration.solve result of each method of this run ({shimmer, best}), as it was replied, so a "
           "client that comes back finds them.",
       .params = Schema::object(device_and_sensor()),
-      .result = document(),
+      .result = run_status_schema(),
       .errors = {"deviceNotFound", "runNotFound"},
       .requires_auth = true,
       .needs_notifications = false,
@@ -366,7 +366,7 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
           "solution's own predicted error (without one: more than 0.2 % |g|, 0.3 % of rate, 0.5 % |m|), and "
           "notStorable when the device cannot hold the values at all. The application keeps the full precision.",
       .params = with({optional_field("method", Schema::string().one_of({"shimmer", "best"}), "best")}),
-      .result = document(),
+      .result = solve_result_schema(),
       .errors = run_errors({"stepInProgress", "missingFace", "missingTurn", "missingStep", "insufficientData",
                             "degenerateData", "singularMatrix", "saturated", "methodUnavailable"}),
       .requires_auth = true,
@@ -384,7 +384,12 @@ void register_calibration_methods(MethodTable& table, CalibrationService& calibr
       .summary = "Ends the run (the step in progress fails with runAborted); its recording is kept.",
       .description = {},
       .params = Schema::object(device_and_sensor()),
-      .result = document(),
+      .result = Schema::object({
+          required_field("run", Schema::string()),
+          required_field("aborted", Schema::boolean().describe("always true")),
+          required_field("completed_steps", Schema::integer().describe("how many steps the run had completed")),
+          optional_field("recording", Schema::string().describe("the run recording's path, when a step was captured")),
+      }),
       .errors = run_errors({}),
       .requires_auth = true,
       .needs_notifications = false,
@@ -423,7 +428,7 @@ void register_parameter_methods(MethodTable& table, DeviceService& devices, Cali
                      "invertible alignment, a range the chip has); nothing is written to the device until "
                      "params.writeToDevice.",
       .params = Schema::object(std::move(set_fields)),
-      .result = document(),
+      .result = parameters_document_schema(),
       .errors = {"deviceNotFound", "deviceBusy", "notConnected", "sensorNotAvailable", "invalidRange",
                  "invalidParameters"},
       .requires_auth = true,

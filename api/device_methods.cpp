@@ -1,5 +1,7 @@
 #include "api/device_methods.hpp"
 
+#include "api/result_schemas.hpp"
+
 #include <fmt/format.h>
 
 #include <cmath>
@@ -184,37 +186,10 @@ Result<uint8_t> resolve_range(const DeviceSnapshot& s, SensorKind sensor, const 
 Schema device_id() { return device_id_schema(); }
 Schema device_params() { return Schema::object({required_field("device", device_id())}); }
 Schema sensor_name() { return sensor_schema("lnAccel, wrAccel, gyro, mag; accel means lnAccel"); }
-Schema vec3(std::string what) {
-  // Exactly three: arrays of any other length are refused by the check below the schema.
-  return Schema::array(Schema::number()).max_items(3).describe(std::move(what));
-}
 Schema range_scale() {
   return Schema::number().exclusive_minimum(0).describe("full scale in natural units: g, deg/s or Ga");
 }
 Schema range_code() { return Schema::integer().minimum(0).maximum(255).describe("the chip's range code"); }
-Schema parameters_schema() {
-  return Schema::object({
-      required_field("offset", vec3("counts, per axis")),
-      required_field("sensitivity", vec3("counts per m/s^2, deg/s or Ga, per axis")),
-      required_field("alignment", Schema::array(vec3("a row")).max_items(3).describe("3x3, row i = sensor axis i in the case frame")),
-  });
-}
-Schema snapshot_schema() {
-  return Schema::object({
-                            required_field("id", Schema::string()),
-                            required_field("uri", Schema::string()),
-                            required_field("state", Schema::string().one_of(
-                                                        {"disconnected", "connecting", "connected", "streaming", "reconnecting"})),
-                            required_field("reason", Schema::string().describe("why it is in this state")),
-                            required_field("counters", Schema::object({}).allow_other_fields()),
-                            optional_field("lease", Schema::object({}).allow_other_fields().describe("null when free")),
-                            optional_field("range_options", Schema::object({}).allow_other_fields().describe(
-                                                                "per sensor, every range its chip has: {code, full_scale, unit, label}")),
-                        })
-      .allow_other_fields()
-      .describe("identity, configuration, ranges, chips, firmware, stored parameters with their source, counters");
-}
-
 // Arrays of exactly three (the schema caps the length; this checks the lower bound).
 Result<void> check_parameter_shape(const json& p, const std::string& path) {
   const auto three = [](const json& a) { return a.is_array() && a.size() == 3; };
@@ -447,9 +422,20 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
       .summary = "Lists serial ports, /dev/rfcomm* and Shimmers paired in BlueZ, as URIs devices.add takes.",
       .description = "Never fails: what could not be asked (no BlueZ, no libserialport) is a message in the result.",
       .params = Schema::object({}),
-      .result = Schema::object({required_field("ports", Schema::array(Schema::object({}).allow_other_fields())),
-                                required_field("bluez_available", Schema::boolean())})
-                    .allow_other_fields(),
+      .result = Schema::object({
+          required_field("ports", Schema::array(Schema::object({
+                                      required_field("uri", Schema::string().describe("for devices.add")),
+                                      required_field("kind", Schema::string().one_of({"serialPort", "rfcomm", "bluetooth"})),
+                                      required_field("description", Schema::string()),
+                                      required_field("paired", Schema::boolean()),
+                                      required_field("likely_shimmer", Schema::boolean()),
+                                      optional_field("bt_address", Schema::string()),
+                                      optional_field("name", Schema::string()),
+                                  }))),
+          required_field("bluez_available", Schema::boolean()),
+          optional_field("bluez_message", Schema::string().describe("why BlueZ could not be asked")),
+          optional_field("serial_message", Schema::string().describe("why serial ports could not be listed")),
+      }),
       .errors = {},
       .handler = [svc](const json&, const std::shared_ptr<ClientSession>&,
                        Responder respond) { svc->scan([respond](protocol::ScanResult r) { respond.result(scan_json(r)); }); },
@@ -468,8 +454,14 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
           required_field("uri", Schema::string().min_length(1).max_length(512)),
           optional_field("name", Schema::string().max_length(128).describe("for people")),
       }),
-      .result = Schema::object({required_field("id", Schema::string()), required_field("uri", Schema::string())})
-                    .allow_other_fields(),
+      .result = Schema::object({
+          required_field("id", Schema::string()),
+          required_field("uri", Schema::string().describe("canonical")),
+          required_field("name", Schema::string()),
+          required_field("added_at", Schema::string().describe("ISO 8601 UTC")),
+          required_field("ephemeral", Schema::boolean()),
+          required_field("warnings", Schema::array(error_object_schema()).describe("what only a connect can tell")),
+      }),
       .errors = {"invalidUri", "noSuchDevice", "notASerialPort", "registryWriteFailed"},
       .handler =
           [svc](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
@@ -502,9 +494,12 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
       .summary = "Every registered device with its state (the device.get form of each), and the registry's status.",
       .description = {},
       .params = Schema::object({}),
-      .result = Schema::object({required_field("devices", Schema::array(snapshot_schema())),
-                                required_field("registry", Schema::object({required_field("path", Schema::string())})
-                                                               .allow_other_fields())}),
+      .result = Schema::object({required_field("devices", Schema::array(device_snapshot_schema())),
+                                required_field("registry", Schema::object({
+                                                               required_field("path", Schema::string()),
+                                                               optional_field("problem", Schema::string().describe(
+                                                                                             "why the file was not used")),
+                                                           }))}),
       .errors = {},
       .handler =
           [svc](const json&, const std::shared_ptr<ClientSession>&, Responder respond) {
@@ -523,7 +518,7 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
       .description = "calibration_per_range says whether the calibration of every range was read (calibration "
                      "dump) or only the slot of the range current at the read.",
       .params = device_params(),
-      .result = snapshot_schema(),
+      .result = device_snapshot_schema(),
       .errors = {"deviceNotFound"},
       .handler =
           [svc](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
@@ -537,7 +532,7 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
       .summary = "Opens the link and runs the connect sequence (identity, CRC, configuration, stored calibration).",
       .description = "Takes the device's lease. Replies once connected; a device already connected replies at once.",
       .params = device_params(),
-      .result = snapshot_schema(),
+      .result = device_snapshot_schema(),
       .errors = with(io_errors, {"connectionRefused", "noSuchDevice", "permissionDenied", "linkTimeout",
                                  "unsupportedHardware"}),
       .handler =
@@ -550,7 +545,7 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
       .summary = "Stops streaming and closes the link (no automatic reconnection afterwards).",
       .description = {},
       .params = device_params(),
-      .result = snapshot_schema(),
+      .result = device_snapshot_schema(),
       .errors = device_errors,
       .handler =
           [svc](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
@@ -596,7 +591,7 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
           optional_field("gyro", sensor_range_schema),
           optional_field("mag", sensor_range_schema),
       }),
-      .result = snapshot_schema(),
+      .result = device_snapshot_schema(),
       .errors = with(io_errors, {"invalidRange", "fixedRange", "unsupportedRate", "sensorNotAvailable"}),
       .handler =
           [svc](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
@@ -624,7 +619,7 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
       .summary = "Starts sampling; stream.subscribe then delivers the samples.",
       .description = "Streaming resumes by itself after a link loss and reconnection.",
       .params = device_params(),
-      .result = snapshot_schema(),
+      .result = device_snapshot_schema(),
       .errors = io_errors,
       .handler =
           [svc](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
@@ -636,7 +631,7 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
       .summary = "Stops sampling.",
       .description = {},
       .params = device_params(),
-      .result = snapshot_schema(),
+      .result = device_snapshot_schema(),
       .errors = with(io_errors, {"notStreaming"}),
       .handler =
           [svc](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {
@@ -673,7 +668,7 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
           optional_field("range_code", range_code()),
           optional_field("source", Schema::string().one_of({"device", "defaults", "app"}), "device"),
       }),
-      .result = Schema::object({}).allow_other_fields().describe("{device, source, sensors}"),
+      .result = parameters_document_schema(),
       .errors = {"deviceNotFound", "notConnected", "sensorNotAvailable", "invalidRange", "parameterSourceUnavailable"},
       .handler =
           [svc, app](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
@@ -700,7 +695,7 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
       .summary = "Reads the device's calibration memory again (every range when the firmware has the dump).",
       .description = {},
       .params = device_params(),
-      .result = snapshot_schema(),
+      .result = device_snapshot_schema(),
       .errors = io_errors,
       .handler =
           [svc](const json& p, const std::shared_ptr<ClientSession>&, Responder respond) {
@@ -732,8 +727,30 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
           optional_field("range_code", range_code()),
           optional_field("parameters", parameters_schema()),
       }),
-      .result = Schema::object({}).allow_other_fields().describe(
-          "{stored, method} for explicit parameters; {device, written, skipped} for the app's"),
+      .result = Schema::object({
+                                   optional_field("stored", stored_calibration_schema().describe(
+                                                                "explicit parameters: what the device holds now")),
+                                   optional_field("method", Schema::string().describe("how it was written")),
+                                   optional_field("as_stored", as_stored_schema()),
+                                   optional_field("warnings", warnings_schema()),
+                                   optional_field("device", Schema::string()),
+                                   optional_field("written", Schema::array(Schema::object({
+                                                                 required_field("sensor", Schema::string()),
+                                                                 required_field("range_code", Schema::integer()),
+                                                                 required_field("method", Schema::string()),
+                                                                 required_field("parameters", parameters_schema()),
+                                                                 required_field("units", parameter_units_schema()),
+                                                                 optional_field("as_stored", as_stored_schema()),
+                                                                 optional_field("warnings", warnings_schema()),
+                                                             })).describe("the app's parameters: each set written")),
+                                   optional_field("skipped", Schema::array(Schema::object({
+                                                                 required_field("sensor", Schema::string()),
+                                                                 optional_field("range", range_schema()),
+                                                                 required_field("reason", Schema::string()),
+                                                             }))),
+                               })
+                    .describe("{stored, method, as_stored?, warnings?} for explicit parameters; {device, written, "
+                              "skipped} for the application's"),
       .errors = with(io_errors, {"writeVerifyFailed", "parameterOutOfRange", "invalidParameters", "sensorNotAvailable",
                                  "invalidRange", "nonFinite"}),
       .handler =
@@ -774,7 +791,7 @@ void register_device_methods(MethodTable& table, DeviceService& devices, const A
       .summary = "Resets the device's calibration memory to the firmware defaults and reads it back.",
       .description = {},
       .params = device_params(),
-      .result = snapshot_schema(),
+      .result = device_snapshot_schema(),
       .errors = with(io_errors, {"commandNotSupported"}),
       .handler =
           [svc](const json& p, const std::shared_ptr<ClientSession>& client, Responder respond) {

@@ -6,6 +6,7 @@
 #include <cctype>
 
 #include "api/device_methods.hpp"
+#include "api/result_schemas.hpp"
 #include "core/calibration/drift.hpp"
 #include "core/calibration/side_by_side.hpp"
 #include "core/formats/recording.hpp"
@@ -57,57 +58,6 @@ Schema summary_schema(std::vector<Field> extra = {}) {
   };
   for (auto& f : extra) fields.push_back(std::move(f));
   return Schema::object(std::move(fields));
-}
-
-Schema solution_schema() {
-  return Schema::object({}).allow_other_fields().describe(
-      "a solution {method, sensor, output_unit, parameters, quality, warnings, uncertainty?} or "
-      "{method, error} (docs/formats.md)");
-}
-
-Schema exceeds_schema(const char* what) {
-  return Schema::boolean().nullable().describe(
-      std::string(what) + " larger than the solution's own standard deviation (1 sd) on some axis; null when an "
-      "uncertainty is missing (the Shimmer method estimates none)");
-}
-
-Schema per_axis_schema(const char* what) { return Schema::array(Schema::number()).max_items(3).describe(what); }
-
-Schema drift_schema() {
-  return Schema::object({
-             required_field("previous", Schema::object({
-                                            required_field("history_id", Schema::integer()),
-                                            required_field("solved_at", Schema::string()),
-                                            required_field("method", Schema::string()),
-                                        }).describe("the history entry compared with")),
-             required_field("offset",
-                            Schema::object({
-                                required_field("per_axis", per_axis_schema("(b - b_prev) / K per sensor axis")),
-                                required_field("norm", Schema::number()),
-                                required_field("unit", Schema::string().describe("m/s^2, deg/s, Ga or local")),
-                                required_field("exceeds_uncertainty", exceeds_schema("a change")),
-                            })),
-             required_field("sensitivity_percent",
-                            Schema::object({
-                                required_field("per_axis", per_axis_schema("100 (K - K_prev) / K_prev")),
-                                required_field("max_abs", Schema::number()),
-                                required_field("exceeds_uncertainty", exceeds_schema("a change")),
-                            })),
-             required_field("alignment_deg",
-                            Schema::object({
-                                required_field("per_axis", per_axis_schema("angle between the rows of the alignments")),
-                                required_field("rotation", Schema::number().describe(
-                                                               "angle of the rotation between the alignments made "
-                                                               "orthonormal")),
-                                required_field("exceeds_uncertainty", exceeds_schema("a row's angle")),
-                            })),
-             required_field("exceeds_uncertainty",
-                            Schema::boolean().nullable().describe("any part exceeds; null when none does and one "
-                                                                  "is unknown")),
-         })
-      .nullable()
-      .describe("the change against the previous calibration of the same device, sensor and range "
-                "(docs/formats.md, \"Drift\"); null when the history holds none");
 }
 
 // The newest face run of the same device recorded before `id`: its faces calibrate the
@@ -464,14 +414,13 @@ void register_history_methods(MethodTable& table, const HistoryService& history,
       }),
       .result = summary_schema({
           required_field("chips", Schema::map(Schema::string()).describe("chip per sensor")),
-          required_field("solution", solution_schema()),
-          required_field("warnings", Schema::array(Schema::any()).describe("the stored solution's warnings")),
+          required_field("solution", method_outcome_schema().describe("the stored solution, or the error it was")),
+          required_field("warnings", warnings_schema("the stored solution's warnings")),
           required_field("recording_format", Schema::string()),
           required_field("recording_bytes", Schema::integer()),
           optional_field("recording", Schema::string().describe("only with samples: true")),
           required_field("drift", drift_schema()),
-          optional_field("drift_error", Schema::object({}).allow_other_fields().describe(
-                                            "{code, message, hint}: the previous calibration could not be looked up")),
+          optional_field("drift_error", error_object_schema("the previous calibration could not be looked up")),
       }),
       .errors = {"historyNotFound", "historyUnavailable"},
       .requires_auth = true,
@@ -509,8 +458,7 @@ void register_history_methods(MethodTable& table, const HistoryService& history,
                                     required_field("filename", Schema::string()),
                                     required_field("text", Schema::string()),
                                 }).nullable()),
-          optional_field("ini_error", Schema::object({}).allow_other_fields().describe(
-                                          "{code, message, hint}: why there is no parameter file")),
+          optional_field("ini_error", error_object_schema("why there is no parameter file")),
       }),
       .errors = {"historyNotFound", "historyCorrupt", "historyUnavailable"},
       .requires_auth = true,
@@ -536,10 +484,16 @@ void register_history_methods(MethodTable& table, const HistoryService& history,
           required_field("id", Schema::integer()),
           required_field("created_at", Schema::string()),
           required_field("sensor", Schema::string()),
-          required_field("device", Schema::object({}).allow_other_fields().describe(
-                                       "{id, hardware, firmware, rate_hz, chip?, range?}")),
-          required_field("stored", solution_schema().describe("the solution kept when the run was solved")),
-          required_field("solutions", Schema::array(solution_schema()).describe("one per method, in order")),
+          required_field("device", Schema::object({
+                                       required_field("id", Schema::string()),
+                                       required_field("hardware", Schema::string()),
+                                       required_field("firmware", Schema::string()),
+                                       required_field("rate_hz", Schema::number()),
+                                       optional_field("chip", Schema::string()),
+                                       optional_field("range", Schema::string().describe("for people: \"±2 g\"")),
+                                   })),
+          required_field("stored", method_outcome_schema().describe("the solution kept when the run was solved")),
+          required_field("solutions", Schema::array(method_outcome_schema()).describe("one per method, in order")),
       }),
       .errors = {"historyNotFound", "historyCorrupt", "historyUnavailable"},
       .requires_auth = true,

@@ -237,4 +237,66 @@ nlohmann::json Schema::to_json_schema() const {
   return s;
 }
 
+Result<Schema> Schema::from_json_schema(const nlohmann::json& s) {
+  const auto invalid = [](std::string what) { return make_error("invalidSchema", std::move(what)); };
+  if (!s.is_object()) return invalid("a schema must be an object, not " + json_type_phrase(s));
+  std::string type;
+  bool nullable = false;
+  if (const auto t = s.find("type"); t != s.end()) {
+    if (t->is_array() && t->size() == 2 && (*t)[0].is_string() && (*t)[1] == "null") {
+      type = (*t)[0].get<std::string>();
+      nullable = true;
+    } else if (t->is_string()) {
+      type = t->get<std::string>();
+    } else {
+      return invalid("type must be a name or [name, \"null\"]");
+    }
+  }
+  Schema out = any();
+  if (type == "null") out = null();
+  else if (type == "boolean") out = boolean();
+  else if (type == "integer") out = integer();
+  else if (type == "number") out = number();
+  else if (type == "string") out = string();
+  else if (type == "array") {
+    auto items = from_json_schema(s.value("items", nlohmann::json::object()));
+    if (!items) return items.error();
+    out = array(std::move(*items));
+  } else if (type == "object") {
+    const auto extra = s.find("additionalProperties");
+    if (!s.contains("properties") && extra != s.end() && extra->is_object()) {
+      auto values = from_json_schema(*extra);
+      if (!values) return values.error();
+      out = map(std::move(*values));
+    } else {
+      const nlohmann::json required = s.value("required", nlohmann::json::array());
+      std::vector<Field> fields;
+      // A local: items() refers to its json, which a temporary would not outlive.
+      const nlohmann::json properties = s.value("properties", nlohmann::json::object());
+      for (const auto& [name, p] : properties.items()) {
+        auto f = from_json_schema(p);
+        if (!f) return f.error();
+        const bool is_required = std::find(required.begin(), required.end(), name) != required.end();
+        std::optional<nlohmann::json> default_value;
+        if (p.contains("default")) default_value = p["default"];
+        fields.push_back(Field{name, std::move(*f), is_required, std::move(default_value)});
+      }
+      out = object(std::move(fields));
+      if (extra == s.end() || *extra == true) out.allow_other_fields();
+    }
+  } else if (!type.empty()) {
+    return invalid("unknown type \"" + type + "\"");
+  }
+  if (nullable) out.nullable();
+  if (const auto d = s.find("description"); d != s.end() && d->is_string()) out.describe(d->get<std::string>());
+  if (s.contains("minimum")) out.minimum(s["minimum"].get<double>());
+  if (s.contains("maximum")) out.maximum(s["maximum"].get<double>());
+  if (s.contains("exclusiveMinimum")) out.exclusive_minimum(s["exclusiveMinimum"].get<double>());
+  if (s.contains("enum")) out.one_of(s["enum"].get<std::vector<std::string>>());
+  if (s.contains("minLength")) out.min_length(s["minLength"].get<std::size_t>());
+  if (s.contains("maxLength")) out.max_length(s["maxLength"].get<std::size_t>());
+  if (s.contains("maxItems")) out.max_items(s["maxItems"].get<std::size_t>());
+  return out;
+}
+
 }  // namespace shimmercal::api

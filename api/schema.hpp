@@ -60,6 +60,10 @@ class Schema {
 
   // JSON Schema (draft 7 subset) for documents.
   nlohmann::json to_json_schema() const;
+  // The inverse of to_json_schema for the subset it writes, so a value can be checked against
+  // a published document (/openrpc.json) with this same validator. Fields come in the
+  // document's key order, not the declaration order.
+  static Result<Schema> from_json_schema(const nlohmann::json& schema);
 
  private:
   explicit Schema(Type t) : type_(t) {}

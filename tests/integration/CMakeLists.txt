@@ -76,3 +76,9 @@ add_dependencies(calibration_http_test shimmercald)
 shimmercal_integration_test(parameter_files_test SOURCES parameter_files_test.cpp
   LIBS shimmercal_core shimmercal_test_rpc_client TIMEOUT 240)
 add_dependencies(parameter_files_test shimmercald)
+
+# Every method's result against its schema in /openrpc.json, one call of each on the real
+# shimmercald (--simulate); a method of the table without a call fails it.
+shimmercal_integration_test(result_schema_test SOURCES result_schema_test.cpp
+  LIBS shimmercal_api shimmercal_test_rpc_client TIMEOUT 120)
+add_dependencies(result_schema_test shimmercald)

@@ -98,5 +98,30 @@ TEST(Schema, NullableAcceptsNullAndSaysSo) {
   EXPECT_EQ(j["properties"]["flag"]["type"], json::array({"boolean", "null"}));
 }
 
+// A published document read back (what a client or the result schema test does) is the same
+// schema: it renders the same JSON Schema and judges values the same way.
+TEST(Schema, ReadBackFromJsonSchema) {
+  const Schema s = Schema::object({
+      required_field("config", device_config()),
+      required_field("drift", Schema::object({required_field("norm", Schema::number())}).nullable()),
+      optional_field("event", Schema::object({required_field("type", Schema::string())}).allow_other_fields()),
+      optional_field("anything", Schema::any().describe("free")),
+      optional_field("rows", Schema::array(Schema::array(Schema::number()).max_items(3)).max_items(3)),
+  });
+  const json published = s.to_json_schema();
+  auto back = Schema::from_json_schema(published);
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->to_json_schema(), published);
+  const json good = {{"config", {{"device", "d"}, {"labels", {{"a", "b"}}}}}, {"drift", nullptr},
+                     {"event", {{"type", "x"}, {"extra", 1}}}, {"rows", {{1, 2, 3}}}};
+  EXPECT_TRUE(back->validate(good, "result").ok());
+  std::string path;
+  json bad = good;
+  bad["config"]["kind"] = "cooked";
+  EXPECT_FALSE(back->validate(bad, "result", &path).ok());
+  EXPECT_EQ(path, "result.config.kind");
+  EXPECT_FALSE(Schema::from_json_schema({{"type", "tuple"}}).ok());
+}
+
 }  // namespace
 }  // namespace shimmercal::api
