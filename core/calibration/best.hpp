@@ -30,6 +30,10 @@ struct BestContext {
   // Local field magnitude in gauss, when known: the magnetometer output is then in Ga
   // (otherwise in units of the local field, the manual's convention).
   std::optional<double> field_gauss;
+  // Calibrated parameters of the device's magnetometer at the range of the run, when known: the
+  // gyroscope measures the angle of a turn about the vertical through them (else from a circle
+  // fitted to the turn's readings).
+  std::optional<CalibrationParameters> mag;
 };
 
 Result<Solution> solve_best(const CalibrationRun& run, const BestContext& ctx = {});

@@ -7,6 +7,7 @@
 
 #include "core/calibration/best_common.hpp"
 #include "core/calibration/least_squares.hpp"
+#include "core/calibration/turn_heading.hpp"
 
 namespace shimmercal::calibration {
 namespace {
@@ -32,6 +33,20 @@ constexpr double kTurnAngleTolerance_deg = 30.0;
 constexpr double kWarnDrift_dps_per_s = 0.002;
 constexpr double kWarnScalePct = 0.3;
 constexpr double kWarnAxisDeg = 2.0;
+// The magnetometer measures a turn's angle only when the field's part perpendicular to the
+// turn axis is well above the noise (a turn about an axis near the field direction has none).
+constexpr double kMaxMagNoisePct = 10.0;
+
+// Where a Shimmer turn's closure error comes from (figure closure_source_rotate-<a>).
+enum class ClosureSource { None = 0, Accelerometer = 1, Magnetometer = 2 };
+const char* closure_source_name(ClosureSource s) {
+  switch (s) {
+    case ClosureSource::Accelerometer: return "accelerometer";
+    case ClosureSource::Magnetometer: return "magnetometer";
+    case ClosureSource::None: break;
+  }
+  return "none";
+}
 
 struct BiasSample {
   double t_s;
@@ -89,6 +104,21 @@ struct Transition {
   // A Shimmer turn whose closure, as gravity measures it, is not significant: 360 deg is kept
   // (the Shimmer method's assumption) with this SD instead of the gravity residual.
   std::optional<double> closure_bound_deg;
+  double closure_sd_deg = kClosurePrior_deg;  // of the closure as gravity measures it
+  // Still windows around the turn (the magnetometer's heading before and after it).
+  std::optional<TurnWindows> windows;
+  const StepCapture* step = nullptr;
+  double integral_sd_deg = 0;  // the bias estimate's noise integrated over the turn
+  // The turn's angle as the magnetometer measures it, combined with the 360 deg prior by
+  // inverse variance: the along-axis target of the fit and its SD (without integral_sd_deg).
+  std::optional<TurnHeading> mag;
+  std::optional<double> angle_target_deg, angle_target_sd_deg;
+  bool mag_closure_insignificant = false;  // the magnetometer sees no closure beyond its noise
+  ClosureSource source() const {
+    if (closure_observable) return ClosureSource::Accelerometer;
+    if (angle_target_deg) return ClosureSource::Magnetometer;
+    return ClosureSource::None;
+  }
   // For a full turn, gravity sees only the closure (to first order): a Shimmer turn's gravity
   // residual is used only when that is observable and significant. Otherwise it could only fit
   // noise, through the product of closure and axis tilt.
@@ -200,6 +230,10 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
                     std::string label) {
       Transition t;
       t.label = std::move(label);
+      t.step = &step;
+      if (before && after)
+        t.windows = TurnWindows{before->interval.t_begin_s, before->interval.t_end_s, after->interval.t_begin_s,
+                                after->interval.t_end_s};
       for (std::size_t k = begin; k < end; ++k) {
         const double dt = k > 0 ? gs.t_s[k] - gs.t_s[k - 1] : 1.0 / run.device.rate_hz;
         const Vec3 v = (to_vec3(gs.raw[k]) - bias.at(gs.t_s[k])) * dt;
@@ -209,6 +243,17 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
           ++saturated_samples;
           saturated_step = step.step;
         }
+      }
+      if (before && after) {
+        // The bias of a transition comes from the still stretches around it: its noise integrated
+        // over the transition turns it by about (bias error x duration).
+        const auto gb0 = best::stats_of(gs, before->interval.begin, before->interval.end);
+        const auto gb1 = best::stats_of(gs, after->interval.begin, after->interval.end);
+        const double bias_var_counts =
+            0.5 * (gb0.variance.sum() / double(std::max<std::size_t>(gb0.n, 1)) +
+                   gb1.variance.sum() / double(std::max<std::size_t>(gb1.n, 1))) / 3.0;
+        const double duration = gs.t_s[std::min(end, gs.size() - 1)] - gs.t_s[begin];
+        t.integral_sd_deg = std::sqrt(bias_var_counts) / ds->sensitivity.mean() * duration;
       }
       if (before && after && accel_cal) {
         const auto& as = step.of(still_sensor);
@@ -226,15 +271,7 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
                            minv.transpose() / double(s.n);
             return c.trace() / (2.0 * gv.squaredNorm());
           };
-          // The bias of a transition is interpolated from the two stretches: its noise turns the
-          // integrated rotation by about (bias error x duration).
-          const auto gb0 = best::stats_of(gs, before->interval.begin, before->interval.end);
-          const auto gb1 = best::stats_of(gs, after->interval.begin, after->interval.end);
-          const double bias_var_counts =
-              0.5 * (gb0.variance.sum() / double(std::max<std::size_t>(gb0.n, 1)) +
-                     gb1.variance.sum() / double(std::max<std::size_t>(gb1.n, 1))) / 3.0;
-          const double duration = gs.t_s[std::min(end, gs.size() - 1)] - gs.t_s[begin];
-          const double bias_rad = std::sqrt(bias_var_counts) / ds->sensitivity.mean() * duration * kRadPerDeg;
+          const double bias_rad = t.integral_sd_deg * kRadPerDeg;
           t.noise_sigma_rad = std::sqrt(dir_var(s0, g0) + dir_var(s1, g1) + 0.5 * bias_rad * bias_rad);
           t.sigma_rad = std::hypot(t.noise_sigma_rad, gravity_floor);
         }
@@ -269,6 +306,10 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
 
   // Shimmer turns: direction and size must be what the step says (datasheet calibration).
   const Mat3 g_ds = ds->gain_matrix().inverse();
+  // The magnetometer, when it streams: datasheet parameters (the frame a circle is fitted in).
+  const auto mag_datasheet = best::datasheet(run.device, SensorKind::Mag);
+  const auto mag_limits = run.device.chips.mag ? sensors::sample_limits(SensorKind::Mag, *run.device.chips.mag)
+                                               : sensors::SampleLimits{};
   Mat3 shimmer_w = Mat3::Zero();
   int shimmer_turns = 0;
   for (auto& t : transitions) {
@@ -291,7 +332,39 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
       const double tilt_from_vertical = angle_between_deg(axis, t.a0);
       t.closure_observable = std::min(tilt_from_vertical, 180.0 - tilt_from_vertical) > kClosureObservableDeg;
     }
-    if (!t.closure_observable)
+    if (!t.closure_observable && mag_datasheet && t.windows && t.step) {
+      // Gravity cannot see where this turn ended; the field's horizontal part can.
+      t.mag = measure_turn_heading(t.step->of(SensorKind::Mag), *t.windows, *mag_datasheet, ctx.mag, mag_limits);
+      if (t.mag && t.mag->noise_pct > kMaxMagNoisePct) t.mag.reset();
+      if (t.mag && t.mag->disturbance) {
+        warnings.push_back(warning(
+            "magneticFieldDisturbed",
+            fmt::format("{}: {}, so the magnetometer cannot tell where the turn ended; its closure is not measured "
+                        "and its scale rests on a full 360 deg turn",
+                        t.label, *t.mag->disturbance),
+            fmt::format("move at least 1 m away from steel furniture, magnets and running electronics and redo {}, "
+                        "or turn about a horizontal axis (rest the device on a wedge)",
+                        t.label)));
+      } else if (t.mag && std::abs(t.mag->angle_deg - 360.0) <= kTurnAngleTolerance_deg) {
+        // As for gravity: a closure the magnetometer measures is applied when it is significant
+        // against its SD (the heading's and the gyroscope integral's); otherwise 360 deg stands,
+        // with the bound the magnetometer puts on it, so exact turns lose nothing to its noise.
+        const double closure_deg = t.mag->angle_deg - 360.0;
+        const double sd_deg = std::hypot(t.mag->sd_deg, t.integral_sd_deg);
+        if (std::abs(closure_deg) > kClosureSignificance * sd_deg) {
+          // Inverse-variance combination with the prior of a full turn.
+          const double wp = 1.0 / (kClosurePrior_deg * kClosurePrior_deg);
+          const double wm = 1.0 / (t.mag->sd_deg * t.mag->sd_deg);
+          t.angle_target_deg = (360.0 * wp + t.mag->angle_deg * wm) / (wp + wm);
+          t.angle_target_sd_deg = 1.0 / std::sqrt(wp + wm);
+        } else {
+          t.angle_target_deg = 360.0;
+          t.angle_target_sd_deg = std::hypot(t.mag->sd_deg, closure_deg);
+          t.mag_closure_insignificant = true;
+        }
+      }
+    }
+    if (!t.closure_observable && !t.angle_target_deg)
       warnings.push_back(warning(
           "closureUnobservable",
           fmt::format("{} turned about an axis within {:.0f} deg of the vertical, so its closure error cannot be "
@@ -330,10 +403,13 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
         const Vec3 phi = g * t.w;  // deg
         for (int c = 0; c < 3; ++c) {
           const bool along = c == t.shimmer_axis;
-          const double sd = along ? t.closure_bound_deg.value_or(kClosurePrior_deg) : 360.0 * kAxisPrior_rad;
+          const double sd = !along              ? 360.0 * kAxisPrior_rad
+                            : t.angle_target_deg ? std::hypot(*t.angle_target_sd_deg, t.integral_sd_deg)
+                                                 : t.closure_bound_deg.value_or(kClosurePrior_deg);
+          const double target = along ? t.angle_target_deg.value_or(360.0) : 0.0;
           Eigen::Matrix<double, 1, 9> row = Eigen::Matrix<double, 1, 9>::Zero();
           for (int b = 0; b < 3; ++b) row[3 * c + b] = t.w[b] / sd;
-          ne.add(row, ((along ? phi[c] - 360.0 : phi[c])) / sd);
+          ne.add(row, (phi[c] - target) / sd);
         }
       }
     }
@@ -361,6 +437,7 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
     const double closure_deg = phi.norm() - 360.0;
     const double sin_axis = std::max(phi.normalized().cross(t.a0).norm(), 1e-3);
     const double sd_deg = std::hypot(t.noise_sigma_rad * kDegPerRad / sin_axis, accel_relative_error * closure_deg);
+    t.closure_sd_deg = sd_deg;
     if (std::abs(closure_deg) > kClosureSignificance * sd_deg) continue;
     t.closure_bound_deg = std::hypot(sd_deg, closure_deg);
     refit = true;
@@ -438,6 +515,7 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
     const double angle = (g_fit * t.w).norm();
     sol.add_figure(fmt::format("turn_{}_deg", t.label), angle, "deg",
                    fmt::format("angle turned during {} (360 is a perfect turn)", t.label));
+    const ClosureSource source = t.source();
     sol.add_figure(fmt::format("closure_{}_deg", t.label), angle - 360.0, "deg",
                    t.closure_bound_deg
                        ? fmt::format("closure error of {}: gravity sees none beyond its noise ({:.3f} deg), so 360 "
@@ -445,7 +523,33 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
                                      t.label, *t.closure_bound_deg)
                    : t.closure_observable
                        ? fmt::format("closure error of {}, measured from gravity", t.label)
-                       : fmt::format("closure error of {} (not observable: axis near vertical)", t.label));
+                   : t.angle_target_deg
+                       ? fmt::format("closure error of {}, measured by the magnetometer ({}){}", t.label,
+                                     t.mag->from_calibration ? "through its calibration" : "circle fitted to the turn",
+                                     t.mag_closure_insignificant ? ": none beyond its noise, so 360 deg is kept" : "")
+                       : fmt::format("closure error of {} (not observable: axis near vertical and no undisturbed "
+                                     "magnetometer)",
+                                     t.label));
+    const double closure_sd = source == ClosureSource::Magnetometer
+                                  ? std::hypot(*t.angle_target_sd_deg, t.integral_sd_deg)
+                              : t.closure_bound_deg     ? *t.closure_bound_deg
+                              : t.closure_observable    ? t.closure_sd_deg
+                                                        : kClosurePrior_deg;
+    sol.add_figure(fmt::format("closure_{}_sd_deg", t.label), closure_sd, "deg",
+                   fmt::format("uncertainty (1 SD) of the closure error of {}{}", t.label,
+                               source == ClosureSource::None ? " (the prior of a hand-made full turn)" : ""));
+    sol.add_figure(fmt::format("closure_source_{}", t.label), double(int(source)), "",
+                   fmt::format("what measured the closure of {}: {} (0 none, 1 accelerometer, 2 magnetometer)",
+                               t.label, closure_source_name(source)));
+    if (t.mag) {
+      sol.add_figure(fmt::format("mag_turn_{}_deg", t.label), t.mag->angle_deg, "deg",
+                     fmt::format("angle of {} from the magnetometer's unwrapped heading (SD {:.3f} deg)", t.label,
+                                 t.mag->sd_deg));
+      sol.add_figure(fmt::format("mag_circle_residual_{}_pct", t.label), t.mag->radius_residual_rms_pct, "%",
+                     fmt::format("RMS distance of the field readings of {} from their circle, % of its radius "
+                                 "(the noise is {:.2f} %)",
+                                 t.label, t.mag->noise_pct));
+    }
   }
   double grav_ss = 0;
   std::vector<Mat3> e, jr;

@@ -97,6 +97,7 @@ BestContext best_context(const CalibrationRun& run, const SolveContext& ctx) {
   best.related_runs = ctx.related_runs;
   best.gravity_mps2 = ctx.gravity_mps2;
   best.field_gauss = ctx.field_gauss;
+  best.mag = ctx.magnetometer;
   return best;
 }
 

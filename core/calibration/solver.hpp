@@ -31,6 +31,10 @@ struct SolveContext {
   // Local field magnitude in gauss, when known (best method: output in Ga instead of units
   // of the local field).
   std::optional<double> field_gauss;
+  // Calibrated parameters of the device's magnetometer at its current range ("in application"
+  // or device parameters), when known. The best gyroscope solver measures the angle of a turn
+  // about the vertical with the magnetometer: through these, else from the turn itself.
+  std::optional<CalibrationParameters> magnetometer;
 };
 
 // Solves `run` (for run.sensor) with `method`.

@@ -194,7 +194,10 @@ TEST(BestGyro, ATurnAboutTheVerticalCannotBeCorrectedAndSaysSo) {
   b.turn(2, 4.0, 0.5, 2.0);  // flat on the table: z is vertical
   BestContext ctx;
   ctx.accel = *model.truth(SensorKind::LnAccel);
-  auto sol = solve_best(b.run(), ctx);
+  // Without the magnetometer (best_gyro_mag_test.cpp has the turn measured by it).
+  CalibrationRun run = b.take_run();
+  for (auto& step : run.steps) step.of(SensorKind::Mag) = SensorSeries{};
+  auto sol = solve_best(run, ctx);
   ASSERT_TRUE(sol.ok()) << sol.error().message;
   EXPECT_TRUE(has_warning(*sol, "closureUnobservable"));
   EXPECT_TRUE(has_warning(*sol, "turnAxisAssumed"));
