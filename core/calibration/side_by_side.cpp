@@ -35,6 +35,21 @@ std::vector<MethodOutcome> solve_side_by_side(const CalibrationRun& run, std::sp
     SolveContext ctx;
     std::vector<std::string> notes;
     if (run.sensor == SensorKind::Mag) ctx.alignment_reference = alignment_reference_from(run, related, m, notes);
+    // A related magnetometer run calibrates the magnetometer the best gyroscope solver measures
+    // turns about the vertical with (without one it fits a circle to each such turn).
+    if (run.sensor == SensorKind::Gyro && m == Method::Best) {
+      for (const auto& other : related) {
+        if (other.sensor != SensorKind::Mag || other.device.range_of(SensorKind::Mag) != run.device.range_of(SensorKind::Mag))
+          continue;
+        SolveContext mag_ctx;
+        mag_ctx.alignment_reference = alignment_reference_from(other, related, Method::Best, notes);
+        for (const auto& o : related) mag_ctx.related_runs.push_back(&o);
+        if (auto sol = solve(other, Method::Best, mag_ctx)) {
+          ctx.magnetometer = sol->parameters;
+          break;
+        }
+      }
+    }
     for (const auto& o : related) ctx.related_runs.push_back(&o);
     auto solution = solve(run, m, ctx);
     out.push_back(MethodOutcome{m, std::move(solution), std::move(notes)});

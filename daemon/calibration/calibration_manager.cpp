@@ -786,7 +786,8 @@ Result<json> CalibrationManager::solve(const std::string& device, SensorKind sen
     if (!snap) return snap.error();
 
     // What the solvers may use besides the run: the alignment reference accelerometer's app
-    // parameters at its current range, and the other runs of the device.
+    // parameters at its current range, the magnetometer's calibration (gyroscope runs), and the
+    // other runs of the device.
     calibration::SolveContext ctx;
     std::vector<std::shared_ptr<Run>> others;
     {
@@ -797,6 +798,21 @@ Result<json> CalibrationManager::solve(const std::string& device, SensorKind sen
         if (const auto it = s.app.find(device); it != s.app.end() && ref_range) {
           for (const auto& a : it->second)
             if (a.sensor == *ref && a.range_code == *ref_range && a.origin != "device") ctx.alignment_reference = a.parameters;
+        }
+      }
+      // A gyroscope run measures its turns about the vertical with the magnetometer: through the
+      // magnetometer's calibration at its current range when one is known (the app's, else the
+      // one stored on the device; datasheet defaults are no calibration), else from the turn.
+      if (sensor == SensorKind::Gyro) {
+        if (const auto mag_range = snap->ranges[std::size_t(SensorKind::Mag)]) {
+          if (const auto it = s.app.find(device); it != s.app.end())
+            for (const auto& a : it->second)
+              if (a.sensor == SensorKind::Mag && a.range_code == *mag_range) ctx.magnetometer = a.parameters;
+          if (!ctx.magnetometer)
+            for (const auto& c : snap->calibration)
+              if (c.sensor == SensorKind::Mag && c.range_code == *mag_range &&
+                  c.source == protocol::ParameterSource::Stored)
+                ctx.magnetometer = c.parameters;
         }
       }
       for (const auto& [key, r] : s.runs)

@@ -84,6 +84,28 @@ void BM_SolveBestGyro(benchmark::State& st) {
 }
 BENCHMARK(BM_SolveBestGyro)->Arg(0)->Arg(24)->Unit(benchmark::kMillisecond);
 
+// The manual's procedure as the emulator plays it (rotate-z flat on the table, about the
+// vertical), 2 deg closures: the vertical turn measured by the magnetometer. Arg 0: without the
+// magnetometer (today's solve), 1: circle fitted to the turn, 2: through the magnetometer's
+// calibration.
+void BM_SolveBestGyroVerticalTurn(benchmark::State& st) {
+  ImuModel model = sim::make_shimmer3_model(13);
+  ScenarioBuilder b(model, sim::device_info_for(model, sensors::Hardware::Shimmer3, 51.2), SensorKind::Gyro, 14);
+  b.reposition(sim::face_up_attitude(Face::ZPlus, 30.0));
+  b.stationary(5.0);
+  for (int axis = 0; axis < 3; ++axis) b.turn(axis, 4.0, 0.5, 0.0, 1.0, axis == 1 ? 358.0 : 362.0);
+  CalibrationRun run = b.take_run();
+  if (st.range(0) == 0)
+    for (auto& step : run.steps) step.of(SensorKind::Mag) = SensorSeries{};
+  BestContext ctx;
+  ctx.accel = *model.truth(SensorKind::LnAccel);
+  if (st.range(0) == 2) ctx.mag = *model.truth(SensorKind::Mag);
+  for (auto _ : st) benchmark::DoNotOptimize(solve_best(run, ctx));
+  st.SetLabel(st.range(0) == 0 ? "no magnetometer" : st.range(0) == 1 ? "magnetometer, circle from the turn"
+                                                                       : "magnetometer calibrated");
+}
+BENCHMARK(BM_SolveBestGyroVerticalTurn)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+
 // What a Monte-Carlo trial spends on making its data (for sizing the acceptance tests).
 void BM_ScenarioMagTumble(benchmark::State& st) {
   ImuModel model = sim::make_shimmer3_model(11);
