@@ -6,6 +6,7 @@
 // travels (dispatcher, HTTP, WebSocket) is the caller's.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <chrono>
 #include <cstdio>
 #include <functional>
@@ -99,14 +100,16 @@ class CalibrationScript {
       EXPECT_TRUE(r["result"]["completed"].get<bool>());
     }
   }
-  void gyro_steps() const {
+  // `turn_deg`: how far the emulated hand turns each axis (360: exactly back where it began).
+  void gyro_steps(std::array<double, 3> turn_deg = {360, 360, 360}) const {
     motion("gyro").move("face " + index() + " z+");
     const nlohmann::json still = call("calibration.beginStep", {{"sensor", "gyro"}, {"step", "stationary"}});
     ASSERT_TRUE(still.contains("result")) << still.dump().substr(0, 400);
-    for (const char* axis : {"x", "y", "z"}) {
-      const std::string step = std::string("rotate-") + axis;
+    for (int k = 0; k < 3; ++k) {
+      const std::string axis(1, "xyz"[k]);
+      const std::string step = "rotate-" + axis;
       ok("calibration.beginStep", {{"sensor", "gyro"}, {"step", step}});
-      control("turn " + index() + " " + axis + " 360 4");
+      control("turn " + index() + " " + axis + " " + std::to_string(turn_deg[std::size_t(k)]) + " 4");
       // Ends by itself once still again after the turn.
       EXPECT_EQ(last_completed(settle("gyro")), step);
     }

@@ -287,6 +287,39 @@ TEST(CalibrationService, Shimmer3BestAtLeastAsGoodAsShimmer) {
   for (const auto& [sensor, a] : calibrate_shimmer3(h, c)) shimmercal::testing::expect_best_at_least_as_good(sensor, a, 0.01);
 }
 
+// The manual's gyroscope procedure through the daemon, the emulated hand leaving every turn
+// 2 deg short of or past where it began (rotate-z flat on the table: about the vertical, which
+// only the magnetometer sees). Best, against the emulator's truth, on every axis.
+TEST(CalibrationService, GyroscopeTurnsLeft2DegreesOffAreMeasuredOnEveryAxis) {
+  Harness h({"shimmer3-ls016"});
+  ASSERT_TRUE(h.sim.ready);
+  ASSERT_TRUE(h.connected.at(0));
+  auto c = std::make_shared<TestClient>(1);
+  const CalibrationScript script = h.script(c, 0);
+  script.ok("calibration.start", {{"sensor", "wrAccel"}});
+  script.accel_faces("wrAccel");  // the gravity reference (a related run)
+  script.ok("calibration.start", {{"sensor", "gyro"}});
+  script.gyro_steps({362, 358, 362});
+  const json truth = script.control("truth " + script.index());
+  const json r = script.call("calibration.solve", {{"sensor", "gyro"}, {"method", "best"}});
+  ASSERT_TRUE(r.contains("result")) << r.dump().substr(0, 600);
+  const auto est = shimmercal::formats::parameters_from_json(r["result"]["solution"]["parameters"]);
+  ASSERT_TRUE(est);
+  const auto tru = CalibrationScript::truth_of(truth, "gyro", r["result"]["range_code"].get<int>());
+  const shimmercal::Mat3 e = est->gain_matrix().inverse() * tru.gain_matrix();
+  std::map<std::string, double> figures;
+  for (const auto& q : r["result"]["solution"]["quality"]) figures[q["name"].get<std::string>()] = q["value"].get<double>();
+  for (int k = 0; k < 3; ++k) {
+    const double scale_pct = std::abs(e.col(k).norm() - 1.0) * 100.0;
+    const std::string turn = std::string("rotate-") + "xyz"[k];
+    std::printf("gyro, turns 2 deg off, axis %c: scale error %.4f %% (closure %.3f deg, source %.0f, SD %.3f deg)\n",
+                "xyz"[k], scale_pct, figures["closure_" + turn + "_deg"], figures["closure_source_" + turn],
+                figures["closure_" + turn + "_sd_deg"]);
+    EXPECT_LE(scale_pct, 0.1) << turn;
+    EXPECT_EQ(figures["closure_source_" + turn], k == 2 ? 2.0 : 1.0) << turn;
+  }
+}
+
 // The same for a Shimmer2r (one accelerometer, 12-bit ADC).
 TEST(CalibrationService, Shimmer2rEverySensorMatchesTheTruth) {
   Harness h({"shimmer2r-bts12"});
