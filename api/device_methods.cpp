@@ -75,6 +75,15 @@ json counters_json(const DeviceCounters& c) {
 
 }  // namespace
 
+void reply_error(const Responder& respond, const Error& e) {
+  if (e.code == "invalidParams") {
+    RpcError r = to_rpc_error(e);
+    r.field = e.message.substr(0, e.message.find(':'));
+    return respond.error(std::move(r));
+  }
+  respond.error(e);
+}
+
 void add_storage_report(json& entry, SensorKind sensor, const WriteReport& report,
                         std::span<const calibration::QualityFigure> predicted) {
   if (!report.storage) return;
@@ -203,14 +212,6 @@ Result<void> check_parameter_shape(const json& p, const std::string& path) {
   return {};
 }
 
-void reply_error(const Responder& respond, const Error& e) {
-  if (e.code == "invalidParams") {
-    RpcError r = to_rpc_error(e);
-    r.field = e.message.substr(0, e.message.find(':'));
-    return respond.error(std::move(r));
-  }
-  respond.error(e);
-}
 
 DeviceService::Done<DeviceSnapshot> reply_snapshot(const Responder& respond) {
   return [respond](Result<DeviceSnapshot> r) {

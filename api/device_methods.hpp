@@ -60,6 +60,9 @@ std::string stored_calibrated_at(const protocol::StoredCalibration& stored);
 // figures, or the fixed bounds without them). Adds nothing when the report has no figures.
 void add_storage_report(nlohmann::json& entry, SensorKind sensor, const WriteReport& report,
                         std::span<const calibration::QualityFigure> predicted);
+// Replies with `e`; invalidParams errors carry the offending parameter in data.field (their
+// message starts with it: "params.path: ...").
+void reply_error(const Responder& respond, const Error& e);
 nlohmann::json snapshot_json(const DeviceSnapshot& s);
 // The payload of an `event` notification (without time, which the hub adds).
 nlohmann::json device_event_json(const DeviceEvent& e);

@@ -51,15 +51,6 @@ Error no_parameter_folder() {
                     "start shimmercald with --state-dir, or send the file's text instead of a path");
 }
 
-// invalidParams errors carry the offending parameter in data.field (the message starts with it).
-void reply_error(const Responder& respond, const Error& e) {
-  if (e.code == "invalidParams") {
-    RpcError r = to_rpc_error(e);
-    r.field = e.message.substr(0, e.message.find(':'));
-    return respond.error(std::move(r));
-  }
-  respond.error(e);
-}
 
 // The sensors a request selects: those named (each one the device must have) or every
 // sensor the device has that is calibrated here.
