@@ -545,6 +545,10 @@ Result<Solution> solve_best_gyro(const CalibrationRun& run, const BestContext& c
       sol.add_figure(fmt::format("mag_turn_{}_deg", t.label), t.mag->angle_deg, "deg",
                      fmt::format("angle of {} from the magnetometer's unwrapped heading (SD {:.3f} deg)", t.label,
                                  t.mag->sd_deg));
+      sol.add_figure(fmt::format("mag_through_calibration_{}", t.label), t.mag->from_calibration ? 1.0 : 0.0, "",
+                     fmt::format("how the magnetometer measured {}: 1 through its calibration (the application's or "
+                                 "the device's), 0 from a circle fitted to the turn itself",
+                                 t.label));
       sol.add_figure(fmt::format("mag_circle_residual_{}_pct", t.label), t.mag->radius_residual_rms_pct, "%",
                      fmt::format("RMS distance of the field readings of {} from their circle, % of its radius "
                                  "(the noise is {:.2f} %)",

@@ -318,6 +318,47 @@ TEST(CalibrationService, GyroscopeTurnsLeft2DegreesOffAreMeasuredOnEveryAxis) {
     EXPECT_LE(scale_pct, 0.1) << turn;
     EXPECT_EQ(figures["closure_source_" + turn], k == 2 ? 2.0 : 1.0) << turn;
   }
+  // No magnetometer calibration is known: the heading came from the turn's own circle.
+  EXPECT_EQ(figures.count("mag_through_calibration_rotate-z"), 1u);
+  EXPECT_EQ(figures["mag_through_calibration_rotate-z"], 0.0);
+}
+
+// The magnetometer calibrated first: its solution (now the application's parameters) is what
+// the gyroscope solve measures the turn about the vertical through, and it still meets the
+// target against the truth.
+TEST(CalibrationService, AMagnetometerCalibratedFirstMeasuresTheVerticalTurn) {
+  Harness h({"shimmer3-ls016"});
+  ASSERT_TRUE(h.sim.ready);
+  ASSERT_TRUE(h.connected.at(0));
+  auto c = std::make_shared<TestClient>(1);
+  const CalibrationScript script = h.script(c, 0);
+  script.ok("calibration.start", {{"sensor", "wrAccel"}});
+  script.accel_faces("wrAccel");
+  script.ok("calibration.start", {{"sensor", "mag"}});
+  script.mag_rotation();
+  const json mag = script.call("calibration.solve", {{"sensor", "mag"}, {"method", "best"}});
+  ASSERT_TRUE(mag.contains("result")) << mag.dump().substr(0, 600);
+  const json app = h.ok(c, "params.get", {{"device", h.ids[0]}, {"source", "app"}, {"sensor", "mag"}});
+  ASSERT_EQ(app["sensors"].size(), 1u) << app.dump();
+  EXPECT_EQ(app["sensors"][0]["origin"], "best");
+
+  script.ok("calibration.start", {{"sensor", "gyro"}});
+  script.gyro_steps({362, 358, 362});
+  const json truth = script.control("truth " + script.index());
+  const json r = script.call("calibration.solve", {{"sensor", "gyro"}, {"method", "best"}});
+  ASSERT_TRUE(r.contains("result")) << r.dump().substr(0, 600);
+  std::map<std::string, double> figures;
+  for (const auto& q : r["result"]["solution"]["quality"]) figures[q["name"].get<std::string>()] = q["value"].get<double>();
+  EXPECT_EQ(figures["closure_source_rotate-z"], 2.0);
+  EXPECT_EQ(figures["mag_through_calibration_rotate-z"], 1.0) << "the magnetometer's app parameters were not used";
+  const auto est = shimmercal::formats::parameters_from_json(r["result"]["solution"]["parameters"]);
+  ASSERT_TRUE(est);
+  const auto tru = CalibrationScript::truth_of(truth, "gyro", r["result"]["range_code"].get<int>());
+  const shimmercal::Mat3 e = est->gain_matrix().inverse() * tru.gain_matrix();
+  const double z_scale_pct = std::abs(e.col(2).norm() - 1.0) * 100.0;
+  std::printf("gyro after mag, turn about the vertical 2 deg off: z scale error %.4f %% (closure %.3f deg)\n",
+              z_scale_pct, figures["closure_rotate-z_deg"]);
+  EXPECT_LE(z_scale_pct, 0.1);
 }
 
 // The same for a Shimmer2r (one accelerometer, 12-bit ADC).

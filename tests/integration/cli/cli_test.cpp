@@ -124,6 +124,31 @@ TEST(Cli, SimulateThenSolve) {
   fs::remove_all(dir);
 }
 
+// A magnetometer recording given with --with calibrates the magnetometer the best gyroscope
+// solve measures the turn about the vertical through; without it the turn's own circle is used.
+TEST(Cli, AMagnetometerRecordingWithAGyroscopeRunMeasuresTheVerticalTurn) {
+  const auto dir = std::filesystem::temp_directory_path() / ("shimmercal-cli-mag-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string gyro = (dir / "gyro.jsonl").string(), mag = (dir / "mag.jsonl").string();
+  ASSERT_EQ(run("simulate --sensor gyro --seed 7 --closure-deg 2 > " + gyro).status, 0);
+  ASSERT_EQ(run("simulate --sensor mag --seed 7 > " + mag).status, 0);
+  auto figure = [](const Output& o, const std::string& name) {
+    const json j = json::parse(o.out);
+    for (const auto& q : j["solutions"][0]["quality"])
+      if (q["name"] == name) return q["value"].get<double>();
+    return -1.0;
+  };
+  const Output alone = run("solve " + gyro + " --method best --json");
+  ASSERT_EQ(alone.status, 0) << alone.out;
+  EXPECT_EQ(figure(alone, "closure_source_rotate-z"), 2.0);
+  EXPECT_EQ(figure(alone, "mag_through_calibration_rotate-z"), 0.0);
+  const Output with = run("solve " + gyro + " --method best --json --with " + mag);
+  ASSERT_EQ(with.status, 0) << with.out;
+  EXPECT_EQ(figure(with, "closure_source_rotate-z"), 2.0);
+  EXPECT_EQ(figure(with, "mag_through_calibration_rotate-z"), 1.0);
+  std::filesystem::remove_all(dir);
+}
+
 TEST(Cli, FailuresAndUsageErrors) {
   const fs::path bad = fs::temp_directory_path() / ("shimmercal-bad-" + std::to_string(getpid()) + ".jsonl");
   std::ofstream(bad) << "{\"format\":\"shimmercal-recording/1\",\"sensor\":\"gyro\"}\n";
