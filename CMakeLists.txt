@@ -65,10 +65,15 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBSERIALPORT REQUIRED IMPORTED_TARGET libserialport)
 pkg_check_modules(LIBSYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 
+include(cmake/Install.cmake)
+
 add_subdirectory(core)
 add_subdirectory(api)
 add_subdirectory(daemon)
 add_subdirectory(cli)
+# The service around the programs: systemd units, sysusers.d, udev, the config file, docs.
+add_subdirectory(systemd)
+include(cmake/Packaging.cmake)
 
 if(SHIMMERCAL_TESTS)
   enable_testing()

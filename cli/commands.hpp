@@ -36,7 +36,9 @@ int run_solve(Args& args);
 int run_simulate(Args& args);
 int run_history(Args& args);
 int run_params(Args& args);
+// --help text and shimmercal(1), from one table of topics (cli/help.cpp).
 void print_help(std::string_view topic);
+std::string man_page_roff();
 
 // The daemon's history file, as `history` and `params export --history` find it: --db FILE
 // (`history` also takes the older spelling --file FILE), or --state-dir DIR (DIR/history.sqlite);

@@ -38,12 +38,10 @@
 #include "daemon/storage/history_store.hpp"
 #include "daemon/systemd_notify.hpp"
 #include "daemon/test_source.hpp"
+#include "daemon/web_root.hpp"
 
 #ifndef SHIMMERCAL_VERSION
 #define SHIMMERCAL_VERSION "0.0.0"
-#endif
-#ifndef SHIMMERCAL_DEFAULT_WEB_ROOT
-#define SHIMMERCAL_DEFAULT_WEB_ROOT "/usr/local/share/shimmercal/web"
 #endif
 
 namespace shimmercal::daemon {
@@ -382,7 +380,7 @@ struct Daemon::Impl {
     if (!config.state_dir.empty()) log->info("state directory {}", config.state_dir);
     if (auto r = open_history(); !r) return fail(r.error());
 
-    const std::string web_root = config.web_root.empty() ? std::string(SHIMMERCAL_DEFAULT_WEB_ROOT) : config.web_root;
+    const std::string web_root = choose_web_root(config.web_root, running_executable());
     server::StaticFiles files;
     if (auto loaded = server::StaticFiles::load(web_root); loaded) {
       files = std::move(*loaded);

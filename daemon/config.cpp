@@ -135,8 +135,9 @@ const std::vector<Key>& keys() {
     k.push_back(list_key("allowed_origins", "ORIGIN,...", &Config::allowed_origins,
                          "extra browser origins (http://host:port) allowed to call the API (* allows any)"));
     k.push_back(string_key("web_root", "DIR", &Config::web_root,
-                           "directory of the dashboard's static files; empty: the installed dashboard "
-                           "(DATADIR/shimmercal/web)"));
+                           "directory of the dashboard's static files; empty: the dashboard installed with the "
+                           "executable (../share/shimmercal/web from its directory), or web/ of the source tree for "
+                           "a binary in the build tree"));
     k.push_back(string_key("state_dir", "DIR", &Config::state_dir,
                            "directory for persistent state (device registry, the calibration history "
                            "history.sqlite); created if missing; defaults to $STATE_DIRECTORY under systemd; "
@@ -273,6 +274,7 @@ Result<CommandLine> parse_command_line(const std::vector<std::string>& args, Con
     if (a == "--print-openrpc") { cl.action = Action::PrintOpenRpc; continue; }
     if (a == "--print-api-doc") { cl.action = Action::PrintApiDoc; continue; }
     if (a == "--print-config-doc") { cl.action = Action::PrintConfigDoc; continue; }
+    if (a == "--print-man-page") { cl.action = Action::PrintManPage; continue; }
     if (a.rfind("--", 0) != 0) {
       return make_error("invalidConfig", fmt::format("unexpected argument \"{}\"", a), "shimmercald --help");
     }
@@ -334,7 +336,7 @@ Result<std::vector<std::string>> finalise(Config& config) {
 std::string usage_text() {
   std::string out =
       "usage: shimmercald [--config FILE] [--KEY VALUE ...]\n"
-      "       shimmercald --print-openrpc | --print-api-doc | --print-config-doc | --version | --help\n\n"
+      "       shimmercald --print-openrpc | --print-api-doc | --print-config-doc | --print-man-page | --version | --help\n\n"
       "The shimmercal calibration daemon: JSON-RPC 2.0 over HTTP (POST /rpc) and WebSocket (GET /ws),\n"
       "and the dashboard. Flags override the config file (key = value lines). Keys:\n\n";
   for (const auto& k : keys()) {
@@ -358,6 +360,15 @@ std::string config_reference_markdown() {
     std::string def = k.show(defaults);
     out += fmt::format("| `{}` | `{}{}` | {} | {} |\n", k.name, flag_name(k.name), k.is_flag ? "" : " " + k.value_hint,
                        def.empty() ? "(none)" : "`" + def + "`", k.help);
+  }
+  return out;
+}
+
+std::vector<ConfigKeyDoc> config_key_docs() {
+  std::vector<ConfigKeyDoc> out;
+  const Config defaults;
+  for (const auto& k : keys()) {
+    out.push_back({k.name, flag_name(k.name), k.is_flag ? std::string() : k.value_hint, k.show(defaults), k.help});
   }
   return out;
 }

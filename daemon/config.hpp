@@ -42,7 +42,7 @@ struct Config {
   bool simulate_fast = false;       // emulated devices stream as fast as read (tests), not in real time
 };
 
-enum class Action { Run, Help, Version, PrintOpenRpc, PrintApiDoc, PrintConfigDoc };
+enum class Action { Run, Help, Version, PrintOpenRpc, PrintApiDoc, PrintConfigDoc, PrintManPage };
 
 struct CommandLine {
   Config config;
@@ -62,5 +62,15 @@ Result<std::vector<std::string>> finalise(Config& config);
 
 std::string usage_text();
 std::string config_reference_markdown();
+
+// The key table as the documents show it (--help, docs/configuration.md, shimmercald(8)).
+struct ConfigKeyDoc {
+  std::string name;           // listen
+  std::string flag;           // --listen
+  std::string value_hint;     // ADDR:PORT,... (empty for a boolean flag)
+  std::string default_value;  // as text; empty: none
+  std::string help;
+};
+std::vector<ConfigKeyDoc> config_key_docs();
 
 }  // namespace shimmercal::daemon

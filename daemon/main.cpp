@@ -9,6 +9,7 @@
 #include "daemon/app.hpp"
 #include "daemon/config.hpp"
 #include "daemon/logging.hpp"
+#include "daemon/manual.hpp"
 
 #ifndef SHIMMERCAL_VERSION
 #define SHIMMERCAL_VERSION "0.0.0"
@@ -27,6 +28,7 @@ int main(int argc, char** argv) {
     case daemon::Action::Help: fmt::print("{}", daemon::usage_text()); return 0;
     case daemon::Action::Version: fmt::print("shimmercald {} (API {})\n", SHIMMERCAL_VERSION, api::kApiVersion); return 0;
     case daemon::Action::PrintConfigDoc: fmt::print("{}", daemon::config_reference_markdown()); return 0;
+    case daemon::Action::PrintManPage: fmt::print("{}", daemon::man_page_roff(SHIMMERCAL_VERSION)); return 0;
     case daemon::Action::PrintOpenRpc:
     case daemon::Action::PrintApiDoc: {
       // The same table the daemon serves: built by the daemon's own constructor.

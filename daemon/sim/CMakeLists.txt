@@ -8,3 +8,6 @@ target_link_libraries(shimmercal_simhost PUBLIC shimmercal_core
 
 add_executable(shimmer-sim shimmer_sim_main.cpp)
 target_link_libraries(shimmer-sim PRIVATE shimmercal_simhost spdlog::spdlog shimmercal_warnings)
+target_compile_definitions(shimmer-sim PRIVATE SHIMMERCAL_VERSION="${PROJECT_VERSION}")
+install(TARGETS shimmer-sim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+shimmercal_man_page(shimmer-sim 1)

@@ -13,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/formats/manual.hpp"
 #include "daemon/sim/emulator_host.hpp"
 
 namespace {
@@ -21,22 +22,58 @@ using shimmercal::Error;
 using shimmercal::make_error;
 using shimmercal::Result;
 
-constexpr std::string_view kUsage = R"(usage: shimmer-sim [options]
-  --devices N            number of emulated devices (default 1)
-  --profile NAME         shimmer3-ls016 (default), shimmer3-bts07, shimmer3-ls1, shimmer2r-bts12;
-                         repeat to give devices different profiles (the last one repeats)
-  --new-imu              Shimmer3 LogAndStream units with the newer IMU chips
-  --shimmer2r-mag CHIP   HMC5883L (default) or HMC5843
-  --pty                  serve each device on a pseudo-terminal (default without --tcp-base-port)
-  --pty-dir DIR          also keep a symlink DIR/shimmer-<i> to each device's pty
-  --tcp-base-port P      serve device i on 127.0.0.1:P+i (0: any free port)
-  --control-port C       accept control commands on 127.0.0.1:C (0: any free port)
-  --no-stdin             do not read control commands from stdin
-  --seed S               deterministic devices for a seed (default 1)
-  --fast                 stream as fast as the reader consumes instead of in real time
-  --tick-ms T            real-time pacing period in ms (default 2)
-  --verbose              log link events to stderr
-)";
+// The options, for --help and shimmer-sim(1) (--print-man-page).
+const std::vector<shimmercal::formats::ManBlock>& options_table() {
+  using shimmercal::formats::ManBlock;
+  static const std::vector<ManBlock> table = {
+      ManBlock::entry("--devices N", "number of emulated devices (default 1)"),
+      ManBlock::entry("--profile NAME", "shimmer3-ls016 (default), shimmer3-bts07, shimmer3-ls1, shimmer2r-bts12; "
+                                        "repeat to give devices different profiles (the last one repeats)"),
+      ManBlock::entry("--new-imu", "Shimmer3 LogAndStream units with the newer IMU chips"),
+      ManBlock::entry("--shimmer2r-mag CHIP", "HMC5883L (default) or HMC5843"),
+      ManBlock::entry("--pty", "serve each device on a pseudo-terminal (default without --tcp-base-port)"),
+      ManBlock::entry("--pty-dir DIR", "also keep a symlink DIR/shimmer-<i> to each device's pty"),
+      ManBlock::entry("--tcp-base-port P", "serve device i on 127.0.0.1:P+i (0: any free port)"),
+      ManBlock::entry("--control-port C", "accept control commands on 127.0.0.1:C (0: any free port)"),
+      ManBlock::entry("--no-stdin", "do not read control commands from stdin"),
+      ManBlock::entry("--seed S", "deterministic devices for a seed (default 1)"),
+      ManBlock::entry("--fast", "stream as fast as the reader consumes instead of in real time"),
+      ManBlock::entry("--tick-ms T", "real-time pacing period in ms (default 2)"),
+      ManBlock::entry("--verbose", "log link events to stderr"),
+      ManBlock::entry("--help", "print the options and exit"),
+      ManBlock::entry("--print-man-page", "print the manual page shimmer-sim(1) and exit"),
+  };
+  return table;
+}
+
+std::string usage_text() {
+  return "usage: shimmer-sim [options]\n" + shimmercal::formats::format_entries(options_table(), 2, 23);
+}
+
+std::string man_page_roff() {
+  using shimmercal::formats::ManBlock;
+  shimmercal::formats::ManPage page;
+  page.name = "shimmer-sim";
+  page.section = 1;
+  page.summary = "emulated Shimmer IMUs on pseudo-terminals and TCP ports";
+  page.source = std::string("shimmercal ") + SHIMMERCAL_VERSION;
+  page.manual = "shimmercal manual";
+  page.synopsis = {"shimmer-sim [options]"};
+  shimmercal::formats::ManSection description{
+      "DESCRIPTION",
+      {ManBlock::paragraph("shimmer-sim runs N emulated Shimmers (the byte protocol, firmware memory and an IMU "
+                           "error model with a known truth) on pseudo-terminals and/or TCP ports on 127.0.0.1, for "
+                           "trying shimmercald(8) and its clients without hardware. It prints one JSON line per "
+                           "device (index, profile, MAC, pty path, TCP port) and then a ready line; control "
+                           "commands (move a device, inject faults) are read from standard input and from "
+                           "--control-port, one per line (docs/emulator.md).")}};
+  shimmercal::formats::ManSection options{"OPTIONS", options_table()};
+  shimmercal::formats::ManSection example{
+      "EXAMPLES", {ManBlock::example("shimmer-sim --devices 2 --profile shimmer3-ls016 --pty --tcp-base-port 0 --seed 7")}};
+  shimmercal::formats::ManSection see{"SEE ALSO", {ManBlock::paragraph("shimmercald(8), shimmercal(1)")}};
+  page.sections = {description, options, example, see};
+  return shimmercal::formats::to_roff(page);
+}
 
 struct Args {
   int devices = 1;
@@ -52,6 +89,7 @@ struct Args {
   double tick_ms = 2.0;
   bool verbose = false;
   bool help = false;
+  bool print_man_page = false;
 };
 
 template <class T>
@@ -76,6 +114,8 @@ Result<Args> parse_args(int argc, char** argv) {
   if (!var) return var.error()
     if (flag == "--help" || flag == "-h") {
       a.help = true;
+    } else if (flag == "--print-man-page") {
+      a.print_man_page = true;
     } else if (flag == "--devices") {
       SIM_VALUE(v);
       auto n = parse_number<int>(flag, *v);
@@ -146,11 +186,15 @@ int fail(const Error& e) {
 int main(int argc, char** argv) {
   auto args = parse_args(argc, argv);
   if (!args) {
-    std::cerr << kUsage;
+    std::cerr << usage_text();
     return fail(args.error());
   }
   if (args->help) {
-    std::cout << kUsage;
+    std::cout << usage_text();
+    return 0;
+  }
+  if (args->print_man_page) {
+    std::cout << man_page_roff();
     return 0;
   }
   auto log = spdlog::stderr_color_mt("shimmer-sim");

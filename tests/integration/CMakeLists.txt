@@ -82,3 +82,16 @@ add_dependencies(parameter_files_test shimmercald)
 shimmercal_integration_test(result_schema_test SOURCES result_schema_test.cpp
   LIBS shimmercal_api shimmercal_test_rpc_client TIMEOUT 120)
 add_dependencies(result_schema_test shimmercald)
+
+# The installed service and the Debian package (label package): cmake --install into a scratch
+# root, systemd-analyze on the units, the man pages, the config file, cpack + lintian + dpkg -x
+# and the unpacked shimmercald on loopback. Needs everything installed to be built.
+add_executable(package_test package_test.cpp)
+target_link_libraries(package_test PRIVATE shimmercal_test_rpc_client GTest::gtest_main shimmercal_warnings)
+target_compile_definitions(package_test PRIVATE
+  SHIMMERCAL_BINARY_DIR="${PROJECT_BINARY_DIR}" SHIMMERCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  SHIMMERCAL_SYSTEMD_UNIT_DIR="${SHIMMERCAL_SYSTEMD_UNIT_DIR}" SHIMMERCAL_SYSUSERS_DIR="${SHIMMERCAL_SYSUSERS_DIR}"
+  SHIMMERCAL_UDEV_RULES_DIR="${SHIMMERCAL_UDEV_RULES_DIR}")
+add_dependencies(package_test shimmercald shimmercal shimmer-sim man-shimmercald man-shimmercal man-shimmer-sim
+  package-changelog)
+gtest_discover_tests(package_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 LABELS "integration;package")
