@@ -287,13 +287,15 @@ TEST(Package, BuildsLintsAndRunsFromTheUnpackedTree) {
   EXPECT_EQ(lint.status, 0) << lint.out;
   const std::string operations = read_text(source_dir() / "docs" / "operations.md");
   static const std::regex finding(R"(^[EWIPX]: shimmercal: ([a-z0-9.+-]+))");
+  std::set<std::string> tags;
   std::istringstream lines(lint.out);
   for (std::string line; std::getline(lines, line);) {
     std::smatch m;
-    if (std::regex_search(line, m, finding)) {
-      EXPECT_NE(operations.find("`" + m[1].str() + "`"), std::string::npos)
-          << "docs/operations.md does not explain the lintian finding " << m[1];
-    }
+    if (std::regex_search(line, m, finding)) tags.insert(m[1]);
+  }
+  for (const auto& tag : tags) {
+    EXPECT_NE(operations.find("`" + tag + "`"), std::string::npos)
+        << "docs/operations.md does not explain the lintian finding " << tag;
   }
 
   // The installed daemon, from the unpacked tree: its own web root, an emulated device.
