@@ -94,4 +94,4 @@ target_compile_definitions(package_test PRIVATE
   SHIMMERCAL_UDEV_RULES_DIR="${SHIMMERCAL_UDEV_RULES_DIR}")
 add_dependencies(package_test shimmercald shimmercal shimmer-sim man-shimmercald man-shimmercal man-shimmer-sim
   package-changelog)
-gtest_discover_tests(package_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 LABELS "integration;package")
+gtest_discover_tests(package_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 LABELS package)
