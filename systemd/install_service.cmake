@@ -27,7 +27,10 @@ shimmercal_under_prefix(unitdir "${SHIMMERCAL_SYSTEMD_UNIT_DIR}")
 
 set(SHIMMERCALD_PATH "${sbindir}/shimmercald")
 set(SHIMMERCALD_CONFIG "${sysconfdir}/shimmercal/shimmercald.conf")
-configure_file("${SHIMMERCAL_SERVICE_SOURCE_DIR}/shimmercald.service.in"
-               "${SHIMMERCAL_SERVICE_BINARY_DIR}/shimmercald.service" @ONLY)
-file(INSTALL DESTINATION "${unitdir}" TYPE FILE FILES "${SHIMMERCAL_SERVICE_BINARY_DIR}/shimmercald.service")
+# One directory per destination, so that installs of one build to several places at once
+# (the package test does) never copy each other's unit.
+string(MD5 destination "$ENV{DESTDIR}|${prefix}")
+set(generated "${SHIMMERCAL_SERVICE_BINARY_DIR}/${destination}/shimmercald.service")
+configure_file("${SHIMMERCAL_SERVICE_SOURCE_DIR}/shimmercald.service.in" "${generated}" @ONLY)
+file(INSTALL DESTINATION "${unitdir}" TYPE FILE FILES "${generated}")
 file(INSTALL DESTINATION "${sysconfdir}/shimmercal" TYPE FILE FILES "${SHIMMERCAL_SERVICE_SOURCE_DIR}/shimmercald.conf")
