@@ -16,14 +16,20 @@ void register_server_methods(MethodTable& table, const ServerService& server) {
           required_field("api_version", Schema::string().describe("version of this API contract")),
           required_field("started_at", Schema::string().describe("start time, ISO 8601 UTC")),
           required_field("uptime_s", Schema::number().describe("seconds since start")),
-          required_field("listening", Schema::array(Schema::string()).describe("addresses the daemon listens on")),
+          required_field("listening", Schema::array(Schema::string()).describe("TCP addresses the daemon listens on")),
+          required_field("unix_sockets",
+                         Schema::array(Schema::string())
+                             .describe("paths of the Unix sockets it serves (their clients need no token; `shimmercal "
+                                       "--url unix:PATH`)")),
           required_field("clients", Schema::object({
                                         required_field("websocket", Schema::integer()),
                                         required_field("http", Schema::integer()),
                                     }).describe("open connections by transport")),
           required_field("subscriptions", Schema::integer().describe("active subscriptions over all clients")),
           required_field("auth", Schema::object({
-                                     required_field("token_required", Schema::boolean()),
+                                     required_field("token_required",
+                                                    Schema::boolean().describe("TCP clients need the token (Unix-socket "
+                                                                               "clients never do)")),
                                  })),
           required_field("limits",
                          Schema::object({
@@ -31,6 +37,7 @@ void register_server_methods(MethodTable& table, const ServerService& server) {
                              required_field("max_json_depth", Schema::integer()),
                              required_field("max_batch", Schema::integer()),
                              required_field("max_connections", Schema::integer()),
+                             required_field("max_connections_per_client", Schema::integer()),
                              required_field("rate_limit_per_s", Schema::number()),
                              required_field("rate_limit_burst", Schema::number()),
                              required_field("send_queue_messages", Schema::integer()),
@@ -51,6 +58,7 @@ void register_server_methods(MethodTable& table, const ServerService& server) {
                 {"started_at", s.started_at},
                 {"uptime_s", s.uptime_s},
                 {"listening", s.listening},
+                {"unix_sockets", s.unix_sockets},
                 {"clients", {{"websocket", s.websocket_clients}, {"http", s.http_clients}}},
                 {"subscriptions", s.subscriptions},
                 {"auth", {{"token_required", s.token_required}}},
@@ -59,6 +67,7 @@ void register_server_methods(MethodTable& table, const ServerService& server) {
                   {"max_json_depth", s.rpc.max_depth},
                   {"max_batch", s.rpc.max_batch},
                   {"max_connections", s.max_connections},
+                  {"max_connections_per_client", s.max_connections_per_client},
                   {"rate_limit_per_s", s.rate_limit_per_s},
                   {"rate_limit_burst", s.rate_limit_burst},
                   {"send_queue_messages", s.send_queue_messages},

@@ -13,6 +13,7 @@ struct ServerStatus {
   std::string started_at;  // ISO 8601, UTC
   double uptime_s = 0;
   std::vector<std::string> listening;  // "127.0.0.1:8750", "[::1]:8750"
+  std::vector<std::string> unix_sockets;  // paths of the Unix sockets served
   int websocket_clients = 0;
   int http_clients = 0;
   int subscriptions = 0;
@@ -21,6 +22,7 @@ struct ServerStatus {
   // Limits a client should respect.
   Limits rpc;
   int max_connections = 0;
+  int max_connections_per_client = 0;
   double rate_limit_per_s = 0;
   double rate_limit_burst = 0;
   std::size_t send_queue_messages = 0;

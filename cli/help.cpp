@@ -94,7 +94,8 @@ const std::vector<HelpTopic>& topics() {
                                   "or chips."),
         ManBlock::entry("get", "a device's parameters as JSON (params.get: {device, source, sensors: [...]}; "
                                "source device by default).")},
-       {"DAEMON: --url http://HOST:PORT (default http://127.0.0.1:8750) and, when the daemon needs one, the token: "
+       {"DAEMON: --url http://HOST:PORT, or unix:PATH for the daemon's Unix socket (default $SHIMMERCAL_URL, else "
+        "http://127.0.0.1:8750) and, when the daemon needs one (never over the Unix socket), the token: "
         "--token-file FILE, or the environment variable SHIMMERCAL_TOKEN. Standard output without --out."}},
   };
   return table;

@@ -226,10 +226,11 @@ int run_export_history(const std::string& id_text, const std::string& history_fi
   return emit(formats::write_parameter_file(*file), out);
 }
 
-// --url, --token-file / $SHIMMERCAL_TOKEN.
+// --url / $SHIMMERCAL_URL, --token-file / $SHIMMERCAL_TOKEN.
 Result<DaemonEndpoint> endpoint_from(const std::optional<std::string>& url, const std::optional<std::string>& token_file) {
   DaemonEndpoint d;
   if (url) d.url = *url;
+  else if (const char* env = std::getenv("SHIMMERCAL_URL"); env && *env) d.url = env;
   if (token_file) {
     auto text = read_text_file(*token_file);
     if (!text) return text.error();

@@ -3,12 +3,17 @@
 
 #include <fmt/format.h>
 
+#include <sys/un.h>
+
 #include <boost/asio/connect.hpp>
+#include <boost/asio/generic/stream_protocol.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/local/stream_protocol.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <optional>
+#include <vector>
 
 namespace shimmercal::cli {
 namespace {
@@ -17,9 +22,12 @@ namespace beast = boost::beast;
 namespace http = beast::http;
 namespace net = boost::asio;
 using tcp = net::ip::tcp;
+// TCP and the Unix socket through one stream type, so the HTTP exchange is compiled once.
+using stream_protocol = net::generic::stream_protocol;
 using nlohmann::json;
 
 struct Url {
+  std::string unix_path;  // unix:PATH; then host and port are unused
   std::string host;  // without brackets
   std::string port;
   std::string target;
@@ -29,10 +37,21 @@ struct Url {
 Result<Url> parse_url(const std::string& url) {
   const auto bad = [&](const std::string& why) {
     return make_error("invalidUrl", fmt::format("\"{}\" is not a daemon address: {}", url, why),
-                      "give it as http://HOST:PORT, e.g. http://127.0.0.1:8750 (TLS is not supported)");
+                      "give it as http://HOST:PORT, e.g. http://127.0.0.1:8750 (TLS is not supported), or as "
+                      "unix:PATH for the daemon's Unix socket");
   };
+  constexpr std::string_view unix_scheme = "unix:";
+  if (url.rfind(unix_scheme, 0) == 0) {
+    Url u;
+    u.unix_path = url.substr(unix_scheme.size());
+    if (u.unix_path.empty()) return bad("no socket path after unix:");
+    if (u.unix_path.size() >= sizeof(sockaddr_un{}.sun_path)) return bad("the socket path is too long");
+    u.target = "/rpc";
+    u.host_header = "localhost";  // the daemon checks only that one is sent on its Unix socket
+    return u;
+  }
   constexpr std::string_view scheme = "http://";
-  if (url.rfind(scheme, 0) != 0) return bad("it must start with http://");
+  if (url.rfind(scheme, 0) != 0) return bad("it must start with http:// or unix:");
   std::string rest = url.substr(scheme.size());
   Url u;
   const auto slash = rest.find('/');
@@ -59,7 +78,9 @@ Result<Url> parse_url(const std::string& url) {
 
 Error unreachable(const std::string& url, const std::string& what, const beast::error_code& ec) {
   return make_error("daemonUnreachable", fmt::format("shimmercald at {}: {} failed: {}", url, what, ec.message()),
-                    "is shimmercald running there? give its address with --url http://HOST:PORT");
+                    ec == net::error::access_denied
+                        ? "the socket's permissions keep this user out: ask for membership of the daemon's group"
+                        : "is shimmercald running there? give its address with --url http://HOST:PORT or unix:PATH");
 }
 
 }  // namespace
@@ -69,11 +90,17 @@ Result<json> call_daemon(const DaemonEndpoint& daemon, const std::string& method
   auto url = parse_url(daemon.url);
   if (!url) return url.error();
   net::io_context ioc;
-  tcp::resolver resolver(ioc);
-  beast::tcp_stream stream(ioc);
-  beast::error_code ec;
-  const auto endpoints = resolver.resolve(url->host, url->port, ec);
-  if (ec) return unreachable(daemon.url, "resolving " + url->host, ec);
+  beast::basic_stream<stream_protocol> stream(ioc);
+  std::vector<stream_protocol::endpoint> endpoints;
+  if (!url->unix_path.empty()) {
+    endpoints.emplace_back(net::local::stream_protocol::endpoint(url->unix_path));
+  } else {
+    tcp::resolver resolver(ioc);
+    beast::error_code ec;
+    const auto resolved = resolver.resolve(url->host, url->port, ec);
+    if (ec) return unreachable(daemon.url, "resolving " + url->host, ec);
+    for (const auto& r : resolved) endpoints.emplace_back(r.endpoint());
+  }
 
   // Each step asynchronous on this thread's io_context, so that the stream's expiry bounds it.
   std::optional<beast::error_code> done;
@@ -86,7 +113,7 @@ Result<json> call_daemon(const DaemonEndpoint& daemon, const std::string& method
     return {};
   };
   stream.expires_after(timeout);
-  stream.async_connect(endpoints, [&](beast::error_code e, const tcp::endpoint&) { done = e; });
+  stream.async_connect(endpoints, [&](beast::error_code e, const stream_protocol::endpoint&) { done = e; });
   if (auto r = run("connecting"); !r) return r.error();
 
   http::request<http::string_body> req{http::verb::post, url->target, 11};

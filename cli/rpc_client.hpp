@@ -14,7 +14,7 @@ namespace shimmercal::cli {
 inline constexpr const char* kDefaultDaemonUrl = "http://127.0.0.1:8750";
 
 struct DaemonEndpoint {
-  std::string url = kDefaultDaemonUrl;  // http://HOST[:PORT][/PATH]; the path defaults to /rpc
+  std::string url = kDefaultDaemonUrl;  // http://HOST[:PORT][/PATH] (the path defaults to /rpc), or unix:SOCKET_PATH
   std::string token;                    // sent as Authorization: Bearer TOKEN; empty: none
 };
 

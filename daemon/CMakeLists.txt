@@ -10,10 +10,10 @@ add_subdirectory(storage)
 include(GNUInstallDirs)
 
 # shimmercald_lib: the process around the libraries (configuration, logging, systemd
-# notification, the test source, start-up and shutdown), kept apart from main.cpp so that
-# tests can link it.
-add_library(shimmercald_lib STATIC app.cpp config.cpp device_publisher.cpp logging.cpp manual.cpp systemd_notify.cpp
-  test_source.cpp web_root.cpp)
+# notification and socket activation, the generated token, the test source, start-up and
+# shutdown), kept apart from main.cpp so that tests can link it.
+add_library(shimmercald_lib STATIC access_token.cpp app.cpp config.cpp device_publisher.cpp logging.cpp manual.cpp
+  socket_activation.cpp systemd_notify.cpp test_source.cpp web_root.cpp)
 target_link_libraries(shimmercald_lib PUBLIC shimmercal_server shimmercal_devices shimmercal_calibration shimmercal_simhost shimmercal_storage
   PkgConfig::LIBSYSTEMD PRIVATE shimmercal_warnings)
 target_compile_definitions(shimmercald_lib PRIVATE SHIMMERCAL_VERSION="${PROJECT_VERSION}")

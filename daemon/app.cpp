@@ -26,6 +26,7 @@
 #include "api/subscription_methods.hpp"
 #include "api/test_methods.hpp"
 #include "core/sim/device_profile.hpp"
+#include "daemon/access_token.hpp"
 #include "daemon/calibration/calibration_manager.hpp"
 #include "daemon/device_publisher.hpp"
 #include "daemon/devices/device_manager.hpp"
@@ -35,6 +36,7 @@
 #include "daemon/server/server.hpp"
 #include "daemon/server/stream_registry.hpp"
 #include "daemon/sim/emulator_host.hpp"
+#include "daemon/socket_activation.hpp"
 #include "daemon/storage/history_store.hpp"
 #include "daemon/systemd_notify.hpp"
 #include "daemon/test_source.hpp"
@@ -58,12 +60,15 @@ server::ServerOptions server_options(const Config& c) {
     if (a) o.listen.push_back(*a);
   }
   o.listen_explicit = c.listen_explicit;
+  o.unix_socket = c.unix_socket;
+  o.unix_socket_mode = c.unix_socket_mode;
   o.token = c.token;
   o.allowed_hosts = c.allowed_hosts;
   o.allowed_origins = c.allowed_origins;
   o.rpc = api::Limits{static_cast<std::size_t>(c.max_message_bytes), c.max_json_depth,
                       static_cast<std::size_t>(c.max_batch)};
   o.max_connections = c.max_connections;
+  o.max_connections_per_client = c.max_connections_per_client;
   o.rate_limit_per_s = c.rate_limit_per_s;
   o.rate_limit_burst = c.rate_limit_burst;
   o.send_queue = server::SendQueue::Limits{static_cast<std::size_t>(c.send_queue_messages),
@@ -119,6 +124,7 @@ class Status final : public api::ServerService {
     s.uptime_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
     if (server_) {
       for (const auto& a : server_->bound()) s.listening.push_back(a.to_string());
+      s.unix_sockets = server_->unix_sockets();
       const auto counts = server_->clients();
       s.websocket_clients = counts.websocket;
       s.http_clients = counts.http;
@@ -128,6 +134,7 @@ class Status final : public api::ServerService {
     s.token_required = token_required();
     s.test_source = config_.test_source;
     s.max_connections = config_.max_connections;
+    s.max_connections_per_client = config_.max_connections_per_client;
     s.rate_limit_per_s = config_.rate_limit_per_s;
     s.rate_limit_burst = config_.rate_limit_burst;
     s.send_queue_messages = static_cast<std::size_t>(config_.send_queue_messages);
@@ -252,6 +259,7 @@ struct Daemon::Impl {
   }
 
   ~Impl() {
+    remove_shared_token();
     // Order matters: objects that own I/O objects go before the io_context, and the
     // io_context (whose destruction drops pending handlers, and with them any Responder
     // still waiting, which then replies) goes before the dispatcher and the table.
@@ -369,6 +377,86 @@ struct Daemon::Impl {
     });
   }
 
+  // What systemd passed replaces listen and unix_socket, which are then ignored (said so).
+  Result<std::vector<server::PassedListener>> passed_listeners() {
+    auto passed = take_passed_listeners();
+    if (!passed || passed->empty()) return passed;
+    std::string received;
+    for (const auto& p : *passed) {
+      received += (received.empty() ? "" : ", ") + (p.unix_socket ? "unix:" + p.path : p.address.to_string());
+    }
+    std::string configured;
+    for (const auto& l : config.listen) configured += (configured.empty() ? "" : ",") + l;
+    log->info("systemd passed {} listening socket{}: {}; listen ({}){} ignored", passed->size(),
+              passed->size() == 1 ? "" : "s", received, configured,
+              config.unix_socket.empty() ? std::string(" is") : fmt::format(" and unix_socket ({}) are", config.unix_socket));
+    return passed;
+  }
+
+  // A daemon reachable beyond loopback, or told to require a token on loopback too, never
+  // runs without one: without token_file or token it generates one into the state directory
+  // (and reuses it on later starts).
+  Result<void> ensure_token(const std::vector<server::PassedListener>& passed) {
+    if (!config.token.empty()) return {};
+    std::string why;
+    if (config.require_token_on_loopback) {
+      why = "require_token_on_loopback is set";
+    } else {
+      std::vector<server::ListenAddress> tcp;
+      if (passed.empty()) {
+        for (const auto& text : config.listen) tcp.push_back(*server::parse_listen_address(text));
+      } else {
+        for (const auto& p : passed) {
+          if (!p.unix_socket) tcp.push_back(p.address);
+        }
+      }
+      for (const auto& a : tcp) {
+        if (!server::is_loopback(a)) {
+          why = fmt::format("listening on {} would open the daemon to the network without a token", a.to_string());
+          break;
+        }
+      }
+    }
+    if (why.empty()) return {};
+    if (config.state_dir.empty()) {
+      return make_error("tokenRequired",
+                        fmt::format("{}, and there is no state directory to keep a generated token in", why),
+                        "set token_file (or token), or a state directory (state_dir; StateDirectory= under systemd) "
+                        "where shimmercald generates one");
+    }
+    auto stored = load_or_create_token(config.state_dir);
+    if (!stored) return stored.error();
+    config.token = stored->token;
+    const std::string path = generated_token_path(config.state_dir);
+    if (stored->created) log->info("{}: generated a token into {} (mode 0600)", why, path);
+    else log->info("{}: using the token generated earlier, {}", why, path);
+    return {};
+  }
+
+  // token_share_file: the token for the members of the daemon's group (the state directory
+  // stays private); removed at exit.
+  Result<void> share_token() {
+    if (config.token_share_file.empty()) return {};
+    if (config.token.empty()) {
+      log->warn("token_share_file {} is not written: no token is in use (loopback clients need none; set "
+                "require_token_on_loopback)",
+                config.token_share_file);
+      return {};
+    }
+    if (auto r = write_token_share_file(config.token_share_file, config.token); !r) return r;
+    shared_token_file = config.token_share_file;
+    log->info("token shared in {} (mode 0640)", shared_token_file);
+    return {};
+  }
+
+  void remove_shared_token() {
+    if (shared_token_file.empty()) return;
+    if (::unlink(shared_token_file.c_str()) != 0 && errno != ENOENT) {
+      log->warn("cannot remove {}: {}", shared_token_file, std::strerror(errno));
+    }
+    shared_token_file.clear();
+  }
+
   int run() {
     auto warnings = finalise(config);
     if (!warnings) return fail(warnings.error());
@@ -376,8 +464,12 @@ struct Daemon::Impl {
     for (const auto& text : config.listen) {
       if (auto a = server::parse_listen_address(text); !a) return fail(a.error());
     }
+    auto passed = passed_listeners();
+    if (!passed) return fail(passed.error());
     if (auto r = prepare_state_dir(config.state_dir); !r) return fail(r.error());
     if (!config.state_dir.empty()) log->info("state directory {}", config.state_dir);
+    if (auto r = ensure_token(*passed); !r) return fail(r.error());
+    if (auto r = share_token(); !r) return fail(r.error());
     if (auto r = open_history(); !r) return fail(r.error());
 
     const std::string web_root = choose_web_root(config.web_root, running_executable());
@@ -390,7 +482,9 @@ struct Daemon::Impl {
       log->warn("the dashboard is not served: {} ({})", loaded.error().message, loaded.error().hint);
     }
 
-    server = std::make_unique<server::Server>(*io, server_options(config), *dispatcher, hub, metrics, std::move(files),
+    server::ServerOptions options = server_options(config);
+    options.passed = std::move(*passed);
+    server = std::make_unique<server::Server>(*io, std::move(options), *dispatcher, hub, metrics, std::move(files),
                                               api::openrpc_document(table).dump(2) + "\n");
     status.attach(server.get());
     metrics.gauge_callback("shimmercal_subscriptions", "active subscriptions over all clients",
@@ -417,6 +511,7 @@ struct Daemon::Impl {
 
     std::string where;
     for (const auto& a : server->bound()) where += (where.empty() ? "" : ", ") + a.to_string();
+    for (const auto& path : server->unix_sockets()) where += (where.empty() ? "unix:" : ", unix:") + path;
     // READY from inside the loop: systemd hears it once requests can actually be served.
     net::post(*io, [where] { systemd::ready("listening on " + where); });
 
@@ -497,6 +592,7 @@ struct Daemon::Impl {
   std::unique_ptr<net::steady_timer> watchdog_timer;
   std::unique_ptr<net::steady_timer> drain_timer;
   std::shared_ptr<spdlog::logger> log;
+  std::string shared_token_file;  // written by share_token(), removed at exit
   bool draining = false;
 };
 

@@ -125,10 +125,33 @@ const std::vector<Key>& keys() {
       return {};
     };
     k.push_back(std::move(listen));
+    k.push_back(string_key("unix_socket", "PATH", &Config::unix_socket,
+                           "a Unix socket to serve HTTP and WebSocket on as well (created at start-up, replacing a "
+                           "stale socket but nothing else, and removed at exit); its clients need no token: the "
+                           "file's permissions decide who may connect"));
+    k.push_back(Key{"unix_socket_mode", "MODE", "permissions of the unix_socket file (octal; connecting needs write "
+                    "permission)",
+                    [](const Config& c) { return fmt::format("{:04o}", c.unix_socket_mode); },
+                    [](Config& c, const std::string& v) -> Result<void> {
+                      unsigned mode = 0;
+                      const auto [end, ec] = std::from_chars(v.data(), v.data() + v.size(), mode, 8);
+                      if (v.empty() || ec != std::errc() || end != v.data() + v.size() || mode > 0777) {
+                        return bad_value(fmt::format("\"{}\" is not an octal mode from 0000 to 0777", v),
+                                         "write it like 0660 (owner and group may connect)");
+                      }
+                      c.unix_socket_mode = mode;
+                      return {};
+                    }});
     k.push_back(string_key("token_file", "FILE", &Config::token_file,
                            "file holding the access token (at least 16 characters; keep it mode 0600)"));
     k.push_back(string_key("token", "TOKEN", &Config::token, "the access token itself (prefer token_file)"));
     k.back().show = [](const Config& c) { return c.token.empty() ? std::string() : std::string("(set)"); };
+    k.push_back(bool_key("require_token_on_loopback", &Config::require_token_on_loopback,
+                         "loopback TCP clients need the token too, like remote ones (Unix-socket clients never "
+                         "do); without token_file or token one is generated into STATE_DIR/token"));
+    k.push_back(string_key("token_share_file", "FILE", &Config::token_share_file,
+                           "also write the token to this file, mode 0640 (readable by the daemon's group), and "
+                           "remove it at exit"));
     k.push_back(list_key("allowed_hosts", "NAME,...", &Config::allowed_hosts,
                          "extra names clients may use in the Host header (loopback names and the listen "
                          "addresses are always allowed; * allows any)"));
@@ -152,7 +175,13 @@ const std::vector<Key>& keys() {
                         "largest JSON-RPC message (HTTP body or WebSocket message)"));
     k.push_back(int_key("max_json_depth", &Config::max_json_depth, 2, 256, "deepest nesting of arrays and objects"));
     k.push_back(int_key("max_batch", &Config::max_batch, 1, 1024, "most requests in one batch"));
-    k.push_back(int_key("max_connections", &Config::max_connections, 1, 100000, "most open connections (HTTP and WebSocket)"));
+    k.push_back(int_key("max_connections", &Config::max_connections, 1, 100000,
+                        "most open connections (HTTP and WebSocket); at the limit the longest-idle HTTP connection "
+                        "is closed for a new one, and only without one is the new one refused (503)"));
+    k.push_back(int_key("max_connections_per_client", &Config::max_connections_per_client, 1, 100000,
+                        "most open connections from one client IP address (Unix-socket clients count toward "
+                        "max_connections only); at the limit that client's longest-idle HTTP connection is closed "
+                        "for its new one"));
     k.push_back(number_key("rate_limit_per_s", &Config::rate_limit_per_s, 0.1, 1e6, "calls per second per connection"));
     k.push_back(number_key("rate_limit_burst", &Config::rate_limit_burst, 1, 1e6, "calls a connection may save up"));
     k.push_back(int_key("send_queue_messages", &Config::send_queue_messages, 1, 1 << 20,
@@ -318,11 +347,23 @@ Result<std::vector<std::string>> finalise(Config& config) {
       warnings.push_back(fmt::format("the token file {} is readable by others; chmod 600 it", config.token_file));
     }
   }
-  if (!config.token.empty() && config.token.size() < 16) {
-    return make_error("invalidConfig", fmt::format("the token has {} characters; at least 16 are required", config.token.size()),
+  if (!config.token.empty()) {
+    if (auto r = check_token(config.token); !r) return r.error();
+  }
+  if (!config.unix_socket.empty() && (config.unix_socket_mode & 0002) != 0) {
+    warnings.push_back(fmt::format("unix_socket_mode {:04o} lets every local user use the daemon without a token; "
+                                   "0660 limits it to the daemon's group",
+                                   config.unix_socket_mode));
+  }
+  return warnings;
+}
+
+Result<void> check_token(const std::string& token) {
+  if (token.size() < 16) {
+    return make_error("invalidConfig", fmt::format("the token has {} characters; at least 16 are required", token.size()),
                       "generate one with: head -c 24 /dev/urandom | base64 > TOKEN_FILE");
   }
-  for (char c : config.token) {
+  for (char c : token) {
     // The token travels in HTTP headers and as a WebSocket subprotocol name.
     if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.' || c == '~' || c == '+' ||
           c == '/' || c == '=')) {
@@ -330,7 +371,7 @@ Result<std::vector<std::string>> finalise(Config& config) {
                         "generate one with: head -c 24 /dev/urandom | base64 > TOKEN_FILE");
     }
   }
-  return warnings;
+  return {};
 }
 
 std::string usage_text() {

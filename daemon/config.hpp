@@ -12,8 +12,12 @@ namespace shimmercal::daemon {
 struct Config {
   std::vector<std::string> listen = {"127.0.0.1:8750", "[::1]:8750"};
   bool listen_explicit = false;  // set by the file or a flag (then every address must bind)
+  std::string unix_socket;       // path of a Unix socket to serve on too (empty: none)
+  unsigned unix_socket_mode = 0660;
   std::string token;             // prefer token_file: a token in a config file is easy to leak
   std::string token_file;
+  bool require_token_on_loopback = false;  // loopback TCP clients need the token too (generated if none is given)
+  std::string token_share_file;            // a group-readable copy of the token, removed at exit
   std::vector<std::string> allowed_hosts;
   std::vector<std::string> allowed_origins;
   std::string web_root;  // empty: the installed dashboard
@@ -25,6 +29,7 @@ struct Config {
   int max_json_depth = 32;
   int max_batch = 32;
   int max_connections = 64;
+  int max_connections_per_client = 16;
   double rate_limit_per_s = 50;
   double rate_limit_burst = 100;
   int send_queue_messages = 256;
@@ -59,6 +64,8 @@ Result<void> apply_config_text(Config& config, const std::string& text, const st
 // Cross-key checks and the token file: fills `token` from token_file. Returns warnings
 // (things that work but deserve a log line).
 Result<std::vector<std::string>> finalise(Config& config);
+// The rules every token follows, wherever it comes from (length, characters).
+Result<void> check_token(const std::string& token);
 
 std::string usage_text();
 std::string config_reference_markdown();

@@ -1,6 +1,7 @@
 #include "daemon/devices/state_files.hpp"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -28,14 +29,23 @@ Result<void> write_all(int fd, const std::string& text, const char* error_code) 
 
 }  // namespace
 
-Result<void> write_file_atomically(const std::string& path, const std::string& text, const char* error_code) {
+Result<void> write_file_atomically(const std::string& path, const std::string& text, const char* error_code,
+                                   std::optional<unsigned> mode) {
   const std::string tmp = path + ".tmp";
   // O_NOFOLLOW: a symbolic link planted at the temporary name is never written through.
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOFOLLOW, 0644);
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOFOLLOW,
+                        static_cast<mode_t>(mode.value_or(0644)));
   if (fd < 0)
     return make_error(error_code, fmt::format("cannot write {}: {}", tmp, std::strerror(errno)),
                       "check that the state directory is writable");
-  auto written = write_all(fd, text, error_code);
+  // Exactly the mode asked for: the umask may have taken bits away, and a temporary file left
+  // by a crash keeps its old mode through O_TRUNC. Before any byte is written.
+  Result<void> written;
+  if (mode && ::fchmod(fd, static_cast<mode_t>(*mode)) != 0) {
+    written = make_error(error_code, std::string("fchmod: ") + std::strerror(errno));
+  } else {
+    written = write_all(fd, text, error_code);
+  }
   if (written && ::fsync(fd) != 0) written = make_error(error_code, std::string("fsync: ") + std::strerror(errno));
   ::close(fd);
   if (!written) {

@@ -3,6 +3,7 @@
 # in http.cpp and websocket.cpp.
 add_library(shimmercal_server STATIC
   access.cpp
+  connection_table.cpp
   http.cpp
   metrics.cpp
   notification_hub.cpp

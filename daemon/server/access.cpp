@@ -2,6 +2,8 @@
 
 #include <arpa/inet.h>
 #include <fmt/format.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 
 #include <algorithm>
 #include <cctype>
@@ -81,6 +83,25 @@ bool is_loopback(const ListenAddress& a) {
   return false;
 }
 
+std::optional<ListenAddress> inet_address(const sockaddr* address) {
+  char text[INET6_ADDRSTRLEN] = {};
+  if (address->sa_family == AF_INET) {
+    const auto* v4 = reinterpret_cast<const sockaddr_in*>(address);
+    if (!inet_ntop(AF_INET, &v4->sin_addr, text, sizeof text)) return std::nullopt;
+    return ListenAddress{text, ntohs(v4->sin_port)};
+  }
+  if (address->sa_family == AF_INET6) {
+    const auto* v6 = reinterpret_cast<const sockaddr_in6*>(address);
+    if (IN6_IS_ADDR_V4MAPPED(&v6->sin6_addr)) {
+      if (!inet_ntop(AF_INET, &v6->sin6_addr.s6_addr[12], text, sizeof text)) return std::nullopt;
+    } else if (!inet_ntop(AF_INET6, &v6->sin6_addr, text, sizeof text)) {
+      return std::nullopt;
+    }
+    return ListenAddress{text, ntohs(v6->sin6_port)};
+  }
+  return std::nullopt;
+}
+
 AccessPolicy::AccessPolicy(std::vector<std::string> hosts, std::vector<std::string> origins,
                            const std::vector<ListenAddress>& listen) {
   names_ = {"localhost", "127.0.0.1", "[::1]"};
@@ -122,6 +143,15 @@ bool AccessPolicy::origin_allowed(std::string_view origin) const {
     }
   }
   return false;  // "null" (sandboxed or file pages) and other schemes
+}
+
+bool AccessPolicy::origin_allowed_for_host(std::string_view origin, std::string_view host_header) const {
+  if (any_origin_) return true;
+  const std::string o = lower(trim(origin));
+  if (std::find(origins_.begin(), origins_.end(), o) != origins_.end()) return true;
+  const std::string host = lower(trim(host_header));
+  if (host.empty()) return false;
+  return o == "http://" + host || o == "https://" + host;
 }
 
 bool token_equal(std::string_view a, std::string_view b) {

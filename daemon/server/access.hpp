@@ -10,6 +10,8 @@
 
 #include "core/util/error.hpp"
 
+struct sockaddr;
+
 namespace shimmercal::server {
 
 struct ListenAddress {
@@ -23,6 +25,9 @@ struct ListenAddress {
 // address, and a name could resolve somewhere unexpected.
 Result<ListenAddress> parse_listen_address(std::string_view text);
 bool is_loopback(const ListenAddress& a);
+// The numeric address and port of an AF_INET or AF_INET6 socket address (an IPv4 client of
+// a dual-stack socket, ::ffff:a.b.c.d, as a.b.c.d); nullopt for other families.
+std::optional<ListenAddress> inet_address(const sockaddr* address);
 
 class AccessPolicy {
  public:
@@ -34,6 +39,9 @@ class AccessPolicy {
   bool host_allowed(std::string_view host_header) const;
   // An absent Origin (a non-browser client) is not judged here; callers decide.
   bool origin_allowed(std::string_view origin) const;
+  // For the Unix socket, where the Host has no names to be checked against (a reverse proxy
+  // passes the browser's): the page must come from that very Host, or from allowed_origins.
+  bool origin_allowed_for_host(std::string_view origin, std::string_view host_header) const;
 
  private:
   std::vector<std::string> names_;  // lower case, IPv6 in brackets

@@ -8,7 +8,7 @@
 // keeps its instantiations in that translation unit.
 #include <boost/asio/bind_executor.hpp>
 #include <boost/asio/buffer.hpp>
-#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/generic/stream_protocol.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/write.hpp>
 #include <boost/beast/core/bind_handler.hpp>
@@ -26,7 +26,7 @@ namespace shimmercal::server {
 
 class GatheringSocket {
  public:
-  using socket_type = boost::asio::ip::tcp::socket;
+  using socket_type = boost::asio::generic::stream_protocol::socket;  // TCP or a Unix socket
   using executor_type = socket_type::executor_type;
   using next_layer_type = socket_type;
 

@@ -1,8 +1,16 @@
-// The listener, the HTTP session (routes, access checks, JSON-RPC over POST, static files,
-// upgrade to WebSocket) and the Server facade. Shape after Beast's chat-multi example: one
-// strand per connection, every handler bound to shared_from_this(), one read or write in
-// flight per stream.
+// The listeners (TCP, the Unix socket, sockets passed by systemd), the HTTP session (routes,
+// access checks, JSON-RPC over POST, static files, upgrade to WebSocket) and the Server
+// facade. Shape after Beast's chat-multi example: one strand per connection, every handler
+// bound to shared_from_this(), one read or write in flight per stream.
 #include <fmt/format.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <boost/asio/local/stream_protocol.hpp>
+#include <cerrno>
+#include <cstring>
 
 #include "api/jsonrpc.hpp"
 #include "daemon/server/beast.hpp"
@@ -19,6 +27,8 @@ constexpr const char* kContentSecurityPolicy =
     "frame-ancestors 'none'; base-uri 'none'; form-action 'none'";
 
 constexpr std::size_t kHeaderLimitBytes = 16 * 1024;
+// The read that ends a connection's idle time: whatever part of the next request it brings.
+constexpr std::size_t kFirstReadBytes = 4096;
 
 bool is_http_parse_error(const beast::error_code& ec) {
   return ec.category() == http::make_error_code(http::error::bad_target).category();
@@ -42,11 +52,12 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
                           public api::ClientSession,
                           public SessionControl {
  public:
-  HttpSession(tcp::socket&& socket, std::shared_ptr<ServerState> state)
+  // `id`: the connection's entry in the registry, made when the listener admitted it.
+  HttpSession(Socket&& socket, Peer peer, uint64_t id, std::shared_ptr<ServerState> state)
       : stream_(std::move(socket)),
         state_(std::move(state)),
-        id_(state_->next_client_id++),
-        peer_(endpoint_text(stream_.socket())),
+        id_(id),
+        peer_(std::move(peer)),
         bucket_(state_->options.rate_limit_per_s, state_->options.rate_limit_burst) {
     ++state_->http_clients;
   }
@@ -56,14 +67,14 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
   }
 
   void run() {
-    state_->add_session(id_, weak_from_this());
+    state_->attach_session(id_, weak_from_this());
     net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));
   }
 
   // api::ClientSession
   uint64_t client_id() const override { return id_; }
   api::Transport transport() const override { return api::Transport::Http; }
-  std::string peer() const override { return peer_; }
+  std::string peer() const override { return peer_.text; }
   bool authenticated() const override { return authenticated_; }
   void set_authenticated() override { authenticated_ = true; }
   // Every call of the request is admitted or refused here; a request whose every call was
@@ -91,6 +102,8 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
       if (!self->busy_ && !self->upgraded_) self->stream_.cancel();
     });
   }
+  // Also how an idle connection is evicted at a connection limit (the client sees its
+  // keep-alive connection closed, as after an idle timeout).
   void force_close() override {
     net::post(stream_.get_executor(), [self = shared_from_this()] {
       beast::error_code ec;
@@ -99,8 +112,28 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
   }
 
  private:
+  // Between requests the connection is idle, and may be evicted at a connection limit, until
+  // the first byte of its next request arrives.
   void do_read() {
     if (state_->draining) return do_close();
+    if (buffer_.size() > 0) return read_request();  // a pipelined request is already here
+    if (!state_->connection_idle(id_)) return close_now();  // evicted meanwhile
+    stream_.expires_after(state_->options.http_timeout);
+    stream_.async_read_some(buffer_.prepare(kFirstReadBytes),
+                            beast::bind_front_handler(&HttpSession::on_first_bytes, shared_from_this()));
+  }
+
+  void on_first_bytes(beast::error_code ec, std::size_t n) {
+    if (ec == net::error::eof) return do_close();
+    if (ec) return;  // timeout, reset, evicted, cancelled by drain: the connection is over
+    buffer_.commit(n);
+    // Evicted just before these bytes came: the client retries on a new connection, as it
+    // would after a keep-alive timeout.
+    if (!state_->connection_busy(id_)) return close_now();
+    read_request();
+  }
+
+  void read_request() {
     parser_.emplace();
     parser_->body_limit(state_->options.rpc.max_message_bytes);
     parser_->header_limit(kHeaderLimitBytes);
@@ -141,12 +174,14 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
              : path == "/healthz" ? "healthz"
              : path == "/metrics" ? "metrics"
                                   : "static";
-    // DNS rebinding: a hostile name that resolves to us still carries its own Host.
-    if (!state_->policy->host_allowed(req[http::field::host])) {
+    // DNS rebinding: a hostile name that resolves to us still carries its own Host. The Unix
+    // socket has no name to rebind; any Host will do there, but one must be sent.
+    if (peer_.unix_socket ? req[http::field::host].empty() : !state_->policy->host_allowed(req[http::field::host])) {
       state_->metrics.refused_host.inc();
       return send(plain(req, http::status::forbidden,
-                        "the Host header names this daemon in a way it does not accept; add the name to "
-                        "allowed_hosts in the daemon's configuration\n"));
+                        peer_.unix_socket ? "send a Host header (any name will do on the Unix socket)\n"
+                                          : "the Host header names this daemon in a way it does not accept; add the "
+                                            "name to allowed_hosts in the daemon's configuration\n"));
     }
     if (path == "/ws") return handle_upgrade(std::move(req));
     if (path == "/rpc") return handle_rpc(std::move(req));
@@ -186,14 +221,17 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
   }
 
   bool token_ok(const Request& req) const {
-    if (!state_->token_required()) return true;
+    if (!state_->token_required(peer_)) return true;
     const auto token = bearer_token(req[http::field::authorization]);
     return token && state_->token_matches(*token);
   }
 
   bool origin_ok(const Request& req) const {
     const auto origin = req[http::field::origin];
-    return origin.empty() || state_->policy->origin_allowed(origin);  // no Origin: not a browser
+    if (origin.empty()) return true;  // not a browser
+    // A browser behind a proxy on the Unix socket: its page must come from the Host it asked for.
+    if (peer_.unix_socket) return state_->policy->origin_allowed_for_host(origin, req[http::field::host]);
+    return state_->policy->origin_allowed(origin);
   }
 
   void handle_rpc(Request req) {
@@ -271,8 +309,8 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
                         fmt::format("offer the subprotocol {} (and {}TOKEN to authenticate)\n", kSubprotocol,
                                     kBearerSubprotocolPrefix)));
     }
-    bool authenticated = !state_->token_required();
-    if (offered.token) {
+    bool authenticated = !state_->token_required(peer_);
+    if (offered.token && !peer_.unix_socket) {  // over the Unix socket a token is not needed, nor judged
       if (!state_->token_matches(*offered.token)) {
         state_->metrics.refused_token.inc();
         return send(plain(req, http::status::unauthorized, "the token offered in Sec-WebSocket-Protocol is wrong\n"));
@@ -282,7 +320,7 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
     state_->metrics.http_request(route_, 101).inc();
     upgraded_ = true;
     busy_ = false;
-    start_websocket_session(state_, stream_.release_socket(), std::move(req), authenticated, offered.api);
+    start_websocket_session(state_, stream_.release_socket(), peer_, std::move(req), authenticated, offered.api);
   }
 
   // ---- responses ----
@@ -362,15 +400,20 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
 
   void do_close() {
     beast::error_code ec;
-    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+    stream_.socket().shutdown(Socket::shutdown_send, ec);
   }
 
-  beast::tcp_stream stream_;
+  void close_now() {
+    beast::error_code ec;
+    stream_.socket().close(ec);
+  }
+
+  Stream stream_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   std::shared_ptr<ServerState> state_;
   uint64_t id_;
-  std::string peer_;
+  Peer peer_;
   TokenBucket bucket_;
   std::atomic<bool> authenticated_{false};
   // The calls of the request being answered: admitted, and the last refusal (HTTP status and
@@ -395,14 +438,14 @@ class HttpSession final : public std::enable_shared_from_this<HttpSession>,
 class RejectedConnection : public std::enable_shared_from_this<RejectedConnection> {
  public:
   enum class Why { ConnectionLimit, Draining };
-  RejectedConnection(tcp::socket&& s, Why why) : stream_(std::move(s)), why_(why) {}
+  RejectedConnection(Socket&& s, Why why) : stream_(std::move(s)), why_(why) {}
   void run() {
     stream_.expires_after(std::chrono::seconds(2));
     const std::string_view response = why_ == Why::Draining ? kDraining : kTooMany;
     net::async_write(stream_, net::buffer(response), [self = shared_from_this()](beast::error_code ec, std::size_t) {
       if (ec) return;
       beast::error_code ignored;
-      self->stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+      self->stream_.socket().shutdown(Socket::shutdown_send, ignored);
       self->drain_input();
     });
   }
@@ -428,23 +471,54 @@ class RejectedConnection : public std::enable_shared_from_this<RejectedConnectio
       R"j(new requests","data":{"code":"shuttingDown","hint":"reconnect once it is back (retry after 5 s)"}}})j"
       "\n";
   static_assert(kDrainingBody.size() == 202, "Content-Length of kDraining");
-  beast::tcp_stream stream_;
+  Stream stream_;
   Why why_;
   std::array<char, 1024> sink_{};
 };
 
 // ---- Listener -----------------------------------------------------------------------
 
+// Who connected, from the accepted socket: the IP address (the per-client limit's key) or,
+// over the Unix socket, the process's credentials (for logs and lease holders).
+Peer peer_of(Socket& socket, bool unix_socket) {
+  Peer p;
+  p.unix_socket = unix_socket;
+  if (unix_socket) {
+    ucred cred{};
+    socklen_t len = sizeof cred;
+    p.text = ::getsockopt(socket.native_handle(), SOL_SOCKET, SO_PEERCRED, &cred, &len) == 0
+                 ? fmt::format("unix socket (uid {}, pid {})", cred.uid, cred.pid)
+                 : std::string("unix socket");
+    return p;
+  }
+  beast::error_code ec;
+  const auto ep = socket.remote_endpoint(ec);
+  const auto address = ec ? std::nullopt : inet_address(ep.data());
+  if (!address) {
+    p.text = "?";
+    return p;
+  }
+  p.address = address->host;
+  p.text = address->to_string();
+  return p;
+}
+
 class Listener : public std::enable_shared_from_this<Listener> {
  public:
-  Listener(net::io_context& io, std::shared_ptr<ServerState> state)
-      : io_(io), acceptor_(net::make_strand(io)), retry_(acceptor_.get_executor()), state_(std::move(state)) {}
+  using Acceptor = net::basic_socket_acceptor<stream_protocol>;
+
+  Listener(net::io_context& io, std::shared_ptr<ServerState> state, bool unix_socket)
+      : io_(io),
+        acceptor_(net::make_strand(io)),
+        retry_(acceptor_.get_executor()),
+        state_(std::move(state)),
+        unix_socket_(unix_socket) {}
 
   Result<ListenAddress> open(const ListenAddress& address) {
     beast::error_code ec;
     const auto ip = net::ip::make_address(address.host, ec);
     if (ec) return make_error("listenFailed", fmt::format("{} is not an IP address", address.host));
-    const tcp::endpoint endpoint(ip, address.port);
+    const stream_protocol::endpoint endpoint(tcp::endpoint(ip, address.port));
     const auto failed = [&](std::string_view step) {
       return make_error("listenFailed", fmt::format("cannot listen on {} ({}: {})", address.to_string(), step, ec.message()),
                         ec == net::error::address_in_use ? "another program uses that port; choose another with --listen"
@@ -464,7 +538,89 @@ class Listener : public std::enable_shared_from_this<Listener> {
     if (ec) return failed("listen");
     const auto local = acceptor_.local_endpoint(ec);
     if (ec) return failed("local_endpoint");
-    return ListenAddress{address.host, local.port()};
+    const auto bound = inet_address(local.data());
+    return ListenAddress{address.host, bound ? bound->port : address.port};
+  }
+
+  // Creates the Unix socket at `path` with `mode`. A socket file nobody accepts on any more
+  // (a daemon that was killed) is replaced; anything else at the path is left alone.
+  Result<void> open_unix(const std::string& path, unsigned mode) {
+    const auto failed = [&](std::string what, std::string hint) {
+      return make_error("listenFailed", fmt::format("unix_socket {}: {}", path, what), std::move(hint));
+    };
+    if (path.empty() || path.front() != '/') return failed("not an absolute path", "give the socket's full path");
+    if (path.size() >= sizeof(sockaddr_un{}.sun_path)) {
+      return failed(fmt::format("{} bytes long; a Unix socket's path has at most {}", path.size(),
+                                sizeof(sockaddr_un{}.sun_path) - 1),
+                    "choose a shorter path (e.g. under /run)");
+    }
+    struct stat st {};
+    if (::lstat(path.c_str(), &st) == 0) {
+      if (!S_ISSOCK(st.st_mode)) {
+        return failed("the path exists and is not a socket; shimmercald replaces only a stale socket there",
+                      "remove or rename what is there, or choose another unix_socket");
+      }
+      if (auto in_use = socket_in_use(path); !in_use) {
+        return failed(in_use.error().message, "check the socket's permissions, or choose another unix_socket");
+      } else if (*in_use) {
+        return failed("another program accepts connections on it (another shimmercald?)",
+                      "stop that program, or choose another unix_socket");
+      }
+      if (::unlink(path.c_str()) != 0) {
+        return failed(fmt::format("cannot remove the stale socket: {}", std::strerror(errno)),
+                      "check the permissions of its directory");
+      }
+      state_->log->info("removed the stale socket file {}", path);
+    } else if (errno != ENOENT) {
+      return failed(std::strerror(errno), "check the path and the permissions of its directories");
+    }
+    beast::error_code ec;
+    acceptor_.open(stream_protocol(AF_UNIX, 0), ec);
+    if (ec) return failed(fmt::format("socket: {}", ec.message()), "");
+    // bind() creates the file with the process's umask applied: with the umask set to the
+    // complement of the mode for that one call, the file never grants more than the mode,
+    // not even for the moment before the chmod. Only the daemon's start-up runs now.
+    const mode_t previous = ::umask(static_cast<mode_t>(~mode & 0777));
+    acceptor_.bind(stream_protocol::endpoint(net::local::stream_protocol::endpoint(path)), ec);
+    ::umask(previous);
+    if (ec) {
+      return failed(fmt::format("bind: {}", ec.message()),
+                    "check that the directory exists and is writable by the daemon (RuntimeDirectory= under systemd)");
+    }
+    if (::chmod(path.c_str(), static_cast<mode_t>(mode)) != 0 || ::lstat(path.c_str(), &st) != 0) {
+      const std::string why = std::strerror(errno);
+      ::unlink(path.c_str());
+      return failed(fmt::format("chmod {:04o}: {}", mode, why), "");
+    }
+    created_ = CreatedFile{path, st.st_dev, st.st_ino};
+    acceptor_.listen(net::socket_base::max_listen_connections, ec);
+    if (ec) return failed(fmt::format("listen: {}", ec.message()), "");
+    return {};
+  }
+
+  // A socket systemd passed, already bound and listening.
+  Result<void> adopt(const PassedListener& passed) {
+    beast::error_code ec;
+    const int family = passed.unix_socket ? AF_UNIX : passed.address.host.find(':') != std::string::npos ? AF_INET6 : AF_INET;
+    acceptor_.assign(stream_protocol(family, passed.unix_socket ? 0 : IPPROTO_TCP), passed.fd, ec);
+    if (ec) {
+      return make_error("listenFailed",
+                        fmt::format("cannot use the socket systemd passed as file descriptor {}: {}", passed.fd,
+                                    ec.message()),
+                        "check the daemon's .socket unit (ListenStream=)");
+    }
+    return {};
+  }
+
+  // The socket file this listener created goes with the daemon, unless another one has been
+  // created at the path since (a new daemon's).
+  void remove_created_file() {
+    if (!created_) return;
+    struct stat st {};
+    if (::lstat(created_->path.c_str(), &st) == 0 && st.st_dev == created_->dev && st.st_ino == created_->ino) {
+      ::unlink(created_->path.c_str());
+    }
+    created_.reset();
   }
 
   void run() { net::dispatch(acceptor_.get_executor(), beast::bind_front_handler(&Listener::do_accept, shared_from_this())); }
@@ -478,12 +634,33 @@ class Listener : public std::enable_shared_from_this<Listener> {
   }
 
  private:
+  struct CreatedFile {
+    std::string path;
+    dev_t dev;
+    ino_t ino;
+  };
+
+  // Whether a process accepts connections on the socket file at `path`.
+  static Result<bool> socket_in_use(const std::string& path) {
+    const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    if (fd < 0) return make_error("listenFailed", fmt::format("socket: {}", std::strerror(errno)));
+    sockaddr_un a{};
+    a.sun_family = AF_UNIX;
+    std::memcpy(a.sun_path, path.c_str(), path.size() + 1);
+    const int rc = ::connect(fd, reinterpret_cast<const sockaddr*>(&a), sizeof a);
+    const int error = errno;
+    ::close(fd);
+    if (rc == 0) return true;
+    if (error == ECONNREFUSED || error == ENOENT) return false;
+    return make_error("listenFailed", fmt::format("cannot tell whether the socket is in use: {}", std::strerror(error)));
+  }
+
   void do_accept() {
     // Each connection gets its own strand: its handlers never run concurrently.
     acceptor_.async_accept(net::make_strand(io_), beast::bind_front_handler(&Listener::on_accept, shared_from_this()));
   }
 
-  void on_accept(beast::error_code ec, tcp::socket socket) {
+  void on_accept(beast::error_code ec, Socket socket) {
     if (!acceptor_.is_open() || ec == net::error::operation_aborted) return;
     if (ec) {
       // Out of file descriptors and the like: log, pause, retry; never spin.
@@ -496,17 +673,18 @@ class Listener : public std::enable_shared_from_this<Listener> {
     }
     if (!state_->draining) {
       state_->metrics.connections_total.inc();
-      // Every write is a whole message (a response, a frame); Nagle's algorithm would only
-      // hold the next one back until the peer's delayed ACK, 40 ms per pipelined reply.
-      beast::error_code nodelay_ec;
-      socket.set_option(tcp::no_delay(true), nodelay_ec);
-      if (state_->http_clients + state_->websocket_clients >= state_->options.max_connections) {
-        state_->metrics.rejected_connection_limit.inc();
-        state_->log->warn("refusing a connection from {}: {} connections are open (max_connections)",
-                          endpoint_text(socket), state_->options.max_connections);
-        std::make_shared<RejectedConnection>(std::move(socket), RejectedConnection::Why::ConnectionLimit)->run();
+      if (!unix_socket_) {
+        // Every write is a whole message (a response, a frame); Nagle's algorithm would only
+        // hold the next one back until the peer's delayed ACK, 40 ms per pipelined reply.
+        beast::error_code nodelay_ec;
+        socket.set_option(tcp::no_delay(true), nodelay_ec);
+      }
+      Peer peer = peer_of(socket, unix_socket_);
+      const uint64_t id = state_->next_client_id++;
+      if (state_->admit(id, peer)) {
+        std::make_shared<HttpSession>(std::move(socket), std::move(peer), id, state_)->run();
       } else {
-        std::make_shared<HttpSession>(std::move(socket), state_)->run();
+        std::make_shared<RejectedConnection>(std::move(socket), RejectedConnection::Why::ConnectionLimit)->run();
       }
     } else {
       std::make_shared<RejectedConnection>(std::move(socket), RejectedConnection::Why::Draining)->run();
@@ -515,9 +693,11 @@ class Listener : public std::enable_shared_from_this<Listener> {
   }
 
   net::io_context& io_;
-  tcp::acceptor acceptor_;
+  Acceptor acceptor_;
   net::steady_timer retry_;
   std::shared_ptr<ServerState> state_;
+  bool unix_socket_;
+  std::optional<CreatedFile> created_;
 };
 
 }  // namespace
@@ -530,6 +710,7 @@ struct Server::Impl {
   std::shared_ptr<ServerState> state;
   std::vector<std::shared_ptr<Listener>> listeners;
   std::vector<ListenAddress> bound;
+  std::vector<std::string> unix_sockets;
 };
 
 Server::Server(net::io_context& io, ServerOptions options, const api::Dispatcher& dispatcher, NotificationHub& hub,
@@ -543,43 +724,72 @@ Server::Server(net::io_context& io, ServerOptions options, const api::Dispatcher
                          [state] { return double(state->websocket_clients.load()); }, {{"transport", "websocket"}});
 }
 
-Server::~Server() = default;
+Server::~Server() {
+  for (auto& l : impl_->listeners) l->remove_created_file();
+}
 
 Result<void> Server::start() {
   auto& state = *impl_->state;
   const auto& options = state.options;
-  if (options.listen.empty()) return make_error("invalidConfig", "no listen address", "set listen = 127.0.0.1:8750");
-  if (!state.token_required()) {
-    for (const auto& a : options.listen) {
-      if (!is_loopback(a)) {
-        return make_error("tokenRequired",
-                          fmt::format("listening on {} would open the daemon to the network without a token",
-                                      a.to_string()),
-                          "set token_file (or token) in the configuration, or listen on 127.0.0.1 / [::1] only");
+  const auto refuse_without_token = [&](const ListenAddress& a) -> Result<void> {
+    if (state.token_required() || is_loopback(a)) return {};
+    return make_error("tokenRequired",
+                      fmt::format("listening on {} would open the daemon to the network without a token", a.to_string()),
+                      "set token_file (or token) in the configuration, or listen on 127.0.0.1 / [::1] only");
+  };
+  if (!options.passed.empty()) {
+    // systemd bound them; nothing is accepted before every one has passed the checks.
+    for (const auto& p : options.passed) {
+      if (!p.unix_socket) {
+        if (auto r = refuse_without_token(p.address); !r) return r;
       }
     }
-  }
-  std::vector<Error> failures;
-  for (const auto& address : options.listen) {
-    auto listener = std::make_shared<Listener>(impl_->io, impl_->state);
-    auto bound = listener->open(address);
-    if (!bound) {
-      if (options.listen_explicit) return bound.error();
-      state.log->warn("{}; continuing without it", bound.error().message);
-      failures.push_back(bound.error());
-      continue;
+    for (const auto& p : options.passed) {
+      auto listener = std::make_shared<Listener>(impl_->io, impl_->state, p.unix_socket);
+      if (auto r = listener->adopt(p); !r) return r;
+      if (p.unix_socket) impl_->unix_sockets.push_back(p.path);
+      else impl_->bound.push_back(p.address);
+      impl_->listeners.push_back(std::move(listener));
     }
-    impl_->bound.push_back(*bound);
-    impl_->listeners.push_back(std::move(listener));
+  } else {
+    if (options.listen.empty()) return make_error("invalidConfig", "no listen address", "set listen = 127.0.0.1:8750");
+    // Checked before binding, so nothing listens on the network without a token even briefly.
+    for (const auto& a : options.listen) {
+      if (auto r = refuse_without_token(a); !r) return r;
+    }
+    std::vector<Error> failures;
+    for (const auto& address : options.listen) {
+      auto listener = std::make_shared<Listener>(impl_->io, impl_->state, false);
+      auto bound = listener->open(address);
+      if (!bound) {
+        if (options.listen_explicit) return bound.error();
+        state.log->warn("{}; continuing without it", bound.error().message);
+        failures.push_back(bound.error());
+        continue;
+      }
+      impl_->bound.push_back(*bound);
+      impl_->listeners.push_back(std::move(listener));
+    }
+    if (!options.unix_socket.empty()) {
+      auto listener = std::make_shared<Listener>(impl_->io, impl_->state, true);
+      if (auto r = listener->open_unix(options.unix_socket, options.unix_socket_mode); !r) return r;
+      impl_->unix_sockets.push_back(options.unix_socket);
+      impl_->listeners.push_back(std::move(listener));
+    }
+    if (impl_->listeners.empty()) return failures.front();
   }
-  if (impl_->listeners.empty()) return failures.front();
   state.policy.emplace(options.allowed_hosts, options.allowed_origins, impl_->bound);
   for (auto& l : impl_->listeners) l->run();
   for (const auto& b : impl_->bound) state.log->info("listening on http://{}/", b.to_string());
+  for (const auto& path : impl_->unix_sockets) {
+    state.log->info("listening on the Unix socket {}{}", path,
+                    options.passed.empty() ? fmt::format(" (mode {:04o})", options.unix_socket_mode) : std::string());
+  }
   return {};
 }
 
 std::vector<ListenAddress> Server::bound() const { return impl_->bound; }
+std::vector<std::string> Server::unix_sockets() const { return impl_->unix_sockets; }
 
 void Server::drain(std::function<void()> done) {
   auto& state = *impl_->state;

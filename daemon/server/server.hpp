@@ -1,5 +1,6 @@
 #pragma once
-// The HTTP + WebSocket server on one port per listen address (Boost.Beast):
+// The HTTP + WebSocket server on one port per listen address, and on a Unix socket when one
+// is configured or passed by systemd (Boost.Beast):
 //   GET /            the dashboard, from the static allow-list
 //   POST /rpc        JSON-RPC 2.0 over HTTP (bearer token when one is configured)
 //   GET /ws          JSON-RPC 2.0 over WebSocket, with notifications
@@ -26,16 +27,34 @@ class io_context;
 
 namespace shimmercal::server {
 
+// A listening socket passed by systemd (socket activation, sd_listen_fds), classified by
+// its address family: TCP (AF_INET, AF_INET6) or a Unix socket (AF_UNIX).
+struct PassedListener {
+  int fd = -1;
+  bool unix_socket = false;
+  ListenAddress address;  // TCP: the address it is bound to
+  std::string path;       // Unix: the socket's path ("@name" for an abstract one)
+};
+
 struct ServerOptions {
   std::vector<ListenAddress> listen;
   // False when `listen` holds the defaults (127.0.0.1 and ::1): an address that cannot be
   // bound there (no IPv6) is a warning as long as another one works.
   bool listen_explicit = false;
-  std::string token;  // empty: no token; then every address must be loopback
+  // A Unix socket the server creates (empty: none): a stale socket file at the path is
+  // replaced, anything else there is an error; the file gets `unix_socket_mode` and is
+  // removed when the server goes.
+  std::string unix_socket;
+  unsigned unix_socket_mode = 0660;
+  // Sockets systemd passed: when there are any, they are served instead of `listen` and
+  // `unix_socket` (and belong to systemd: their files are left alone).
+  std::vector<PassedListener> passed;
+  std::string token;  // empty: no token; then every TCP address must be loopback
   std::vector<std::string> allowed_hosts;
   std::vector<std::string> allowed_origins;
   api::Limits rpc;
   int max_connections = 64;
+  int max_connections_per_client = 16;  // per client IP address; Unix-socket clients count toward the total only
   double rate_limit_per_s = 50;
   double rate_limit_burst = 100;
   SendQueue::Limits send_queue;
@@ -60,10 +79,11 @@ class Server {
   Server(const Server&) = delete;
   Server& operator=(const Server&) = delete;
 
-  // Checks the security rules (no token -> loopback only), binds every address and starts
-  // accepting. The error names the address and what to do.
+  // Checks the security rules (no token -> loopback only), binds every address (or adopts
+  // the passed sockets) and starts accepting. The error names the address and what to do.
   Result<void> start();
   std::vector<ListenAddress> bound() const;
+  std::vector<std::string> unix_sockets() const;  // paths served
 
   // Stops accepting; each session finishes its in-flight requests, flushes its queue and
   // closes (WebSocket 1001 "going away"). `done` runs (on the io_context) once all ended.

@@ -7,8 +7,20 @@ namespace shimmercal::server {
 ServerMetrics::ServerMetrics(MetricsRegistry& m)
     : registry(m),
       connections_total(m.counter("shimmercal_connections_total", "TCP connections accepted")),
-      rejected_connection_limit(m.counter("shimmercal_connections_rejected_total",
-                                          "connections refused because max_connections were open")),
+      refused_connection_total(m.counter("shimmercal_connections_rejected_total",
+                                         "connections refused (503) at a connection limit with no idle connection to "
+                                         "close, by limit",
+                                         {{"limit", "total"}})),
+      refused_connection_per_client(m.counter("shimmercal_connections_rejected_total",
+                                              "connections refused (503) at a connection limit with no idle connection "
+                                              "to close, by limit",
+                                              {{"limit", "per_client"}})),
+      evicted_for_total(m.counter("shimmercal_connections_evicted_total",
+                                  "idle connections closed to admit a new one at a connection limit, by limit",
+                                  {{"limit", "total"}})),
+      evicted_for_per_client(m.counter("shimmercal_connections_evicted_total",
+                                       "idle connections closed to admit a new one at a connection limit, by limit",
+                                       {{"limit", "per_client"}})),
       refused_host(m.counter("shimmercal_requests_refused_total", "requests refused before dispatch, by reason",
                              {{"reason", "host"}})),
       refused_origin(m.counter("shimmercal_requests_refused_total", "requests refused before dispatch, by reason",
@@ -44,37 +56,79 @@ ServerState::ServerState(ServerOptions o, const api::Dispatcher& d, Notification
       metrics(m),
       files(std::move(f)),
       openrpc_json(std::move(openrpc)),
-      log(spdlog::default_logger()->clone("server")) {}
+      log(spdlog::default_logger()->clone("server")),
+      connections_(ConnectionTable::Limits{options.max_connections, options.max_connections_per_client}) {}
 
-void ServerState::add_session(uint64_t id, std::weak_ptr<SessionControl> s) {
+bool ServerState::admit(uint64_t id, const Peer& peer) {
+  ConnectionTable::Admission a;
+  {
+    std::lock_guard lock(mutex_);
+    a = connections_.admit(id, peer.address, ConnectionTable::Clock::now());
+  }
+  const bool per_client = a.limit == ConnectionTable::Limit::PerClient;
+  if (!a.admitted) {
+    (per_client ? metrics.refused_connection_per_client : metrics.refused_connection_total).inc();
+    if (per_client) {
+      log->warn("refusing a connection from {}: {} connections from {} are open and none is idle "
+                "(max_connections_per_client)",
+                peer.text, options.max_connections_per_client, peer.address);
+    } else {
+      log->warn("refusing a connection from {}: {} connections are open and none is idle (max_connections)", peer.text,
+                options.max_connections);
+    }
+    return false;
+  }
+  if (a.limit != ConnectionTable::Limit::None) {
+    (per_client ? metrics.evicted_for_per_client : metrics.evicted_for_total).inc();
+    log->debug("closing an idle connection{} (idle {} ms) to admit {} ({})",
+               a.evicted_client.empty() ? std::string() : " of " + a.evicted_client,
+               std::chrono::duration_cast<std::chrono::milliseconds>(a.evicted_idle).count(), peer.text,
+               per_client ? "max_connections_per_client" : "max_connections");
+    if (a.evicted) a.evicted->force_close();
+  }
+  return true;
+}
+
+void ServerState::attach_session(uint64_t id, std::weak_ptr<SessionControl> s) {
   std::lock_guard lock(mutex_);
-  sessions_[id] = std::move(s);
+  connections_.attach(id, std::move(s));
+}
+
+void ServerState::add_websocket_session(uint64_t id, const Peer& peer, std::weak_ptr<SessionControl> s) {
+  std::lock_guard lock(mutex_);
+  connections_.add_busy(id, peer.address, std::move(s));
+}
+
+bool ServerState::connection_idle(uint64_t id) {
+  std::lock_guard lock(mutex_);
+  return connections_.set_idle(id, ConnectionTable::Clock::now());
+}
+
+bool ServerState::connection_busy(uint64_t id) {
+  std::lock_guard lock(mutex_);
+  return connections_.set_busy(id);
 }
 
 void ServerState::remove_session(uint64_t id) {
   std::function<void()> done;
   {
     std::lock_guard lock(mutex_);
-    sessions_.erase(id);
+    connections_.remove(id);
     // After stop, sessions die with the io_context; nothing may be posted to it then.
-    if (sessions_.empty() && on_empty_ && !stopped) done = std::exchange(on_empty_, nullptr);
+    if (connections_.empty() && on_empty_ && !stopped) done = std::exchange(on_empty_, nullptr);
   }
   if (done) done();
 }
 
 std::vector<std::shared_ptr<SessionControl>> ServerState::sessions() const {
-  std::vector<std::shared_ptr<SessionControl>> out;
   std::lock_guard lock(mutex_);
-  for (const auto& [id, weak] : sessions_) {
-    if (auto s = weak.lock()) out.push_back(std::move(s));
-  }
-  return out;
+  return connections_.sessions();
 }
 
 void ServerState::when_empty(std::function<void()> done) {
   {
     std::lock_guard lock(mutex_);
-    if (!sessions_.empty()) {
+    if (!connections_.empty()) {
       on_empty_ = std::move(done);
       return;
     }

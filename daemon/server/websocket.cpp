@@ -17,8 +17,8 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
                         public NotificationHub::Subscriber,
                         public SessionControl {
  public:
-  WsSession(tcp::socket&& socket, std::shared_ptr<ServerState> state, bool authenticated)
-      : peer_(endpoint_text(socket)),
+  WsSession(Socket&& socket, Peer peer, std::shared_ptr<ServerState> state, bool authenticated)
+      : peer_(std::move(peer)),
         state_(std::move(state)),
         ws_(std::move(socket), state_->metrics.ws_gathered_writes),
         id_(state_->next_client_id++),
@@ -37,7 +37,8 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
   }
 
   void run(Request req, bool echo_subprotocol) {
-    state_->add_session(id_, weak_from_this());
+    // Counted toward the connection limits, never evicted for them.
+    state_->add_websocket_session(id_, peer_, weak_from_this());
     // Idle and handshake timeouts with keep-alive pings; the tcp_stream's own expiry is
     // not involved because the session owns the raw socket.
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
@@ -56,7 +57,7 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
   // ---- api::ClientSession ----
   uint64_t client_id() const override { return id_; }
   api::Transport transport() const override { return api::Transport::WebSocket; }
-  std::string peer() const override { return peer_; }
+  std::string peer() const override { return peer_.text; }
   bool authenticated() const override { return authenticated_; }
   void set_authenticated() override { authenticated_ = true; }
   Result<void> admit_call() override {
@@ -111,10 +112,10 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
  private:
   void on_accept(beast::error_code ec) {
     if (ec) {
-      state_->log->debug("websocket handshake with {} failed: {}", peer_, ec.message());
+      state_->log->debug("websocket handshake with {} failed: {}", peer_.text, ec.message());
       return;
     }
-    state_->log->debug("websocket client {} connected from {}", id_, peer_);
+    state_->log->debug("websocket client {} connected from {}", id_, peer_.text);
     accepted_ = true;
     if (!authenticated_) {
       auth_timer_.expires_after(state_->options.auth_timeout);
@@ -184,7 +185,7 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
     if (!queue_.push_control(std::move(message))) {
       // Responses and events are never dropped; a client that lets them pile up is closed.
       state_->metrics.ws_slow_closes.inc();
-      state_->log->warn("websocket client {} ({}) is too slow: {} messages / {} bytes unsent; closing (1008)", id_, peer_,
+      state_->log->warn("websocket client {} ({}) is too slow: {} messages / {} bytes unsent; closing (1008)", id_, peer_.text,
                         queue_.control_count(), queue_.control_bytes());
       begin_close(websocket::close_code::policy_error, "client is too slow", true);
       return;
@@ -270,7 +271,7 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
     state_->hub.remove_client(id_);
   }
 
-  std::string peer_;
+  Peer peer_;
   std::shared_ptr<ServerState> state_;
   websocket::stream<GatheringSocket> ws_;
   uint64_t id_;
@@ -296,9 +297,9 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
 
 }  // namespace
 
-void start_websocket_session(std::shared_ptr<ServerState> state, tcp::socket socket, Request request,
+void start_websocket_session(std::shared_ptr<ServerState> state, Socket socket, Peer peer, Request request,
                              bool authenticated, bool echo_subprotocol) {
-  std::make_shared<WsSession>(std::move(socket), std::move(state), authenticated)
+  std::make_shared<WsSession>(std::move(socket), std::move(peer), std::move(state), authenticated)
       ->run(std::move(request), echo_subprotocol);
 }
 

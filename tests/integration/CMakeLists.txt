@@ -43,6 +43,12 @@ target_compile_definitions(shimmer_sim_test PRIVATE SHIMMER_SIM_PATH="$<TARGET_F
 shimmercal_integration_test(server_test SOURCES server_test.cpp LIBS shimmercal_test_rpc_client TIMEOUT 120)
 add_dependencies(server_test shimmercald)
 
+# Access on a shared machine: per-client connection limits, socket activation (systemd's
+# systemd-socket-activate; skipped without it), the Unix socket and the CLI over it, the
+# token on loopback.
+shimmercal_integration_test(access_test SOURCES access_test.cpp LIBS shimmercal_test_rpc_client TIMEOUT 120)
+add_dependencies(access_test shimmercald shimmercal)
+
 # devices: the device manager and its connections against the real shimmer-sim (pty and TCP).
 shimmercal_integration_test(devices_test SOURCES devices_test.cpp LIBS shimmercal_devices TIMEOUT 240)
 add_dependencies(devices_test shimmer-sim)

@@ -15,6 +15,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <optional>
 #include <sstream>
@@ -76,6 +77,9 @@ class DaemonProcess {
 
   // Another shimmercald to run (an A/B comparison of builds); the build's own by default.
   void set_binary(std::filesystem::path binary) { binary_ = std::move(binary); }
+  // A program that runs the daemon (its arguments, given the port, come before the daemon's
+  // path): systemd-socket-activate for socket activation.
+  void set_launcher(std::function<std::vector<std::string>(uint16_t port)> launcher) { launcher_ = std::move(launcher); }
 
   // Spawns and waits until /healthz answers (or the process exits). False on failure,
   // with the log available through log().
@@ -91,7 +95,9 @@ class DaemonProcess {
 
   // Spawns without waiting (for processes expected to fail at start-up).
   void spawn() {
-    std::vector<std::string> argv = {binary_.empty() ? daemon_binary().string() : binary_.string()};
+    std::vector<std::string> argv;
+    if (launcher_) argv = launcher_(port_);
+    argv.push_back(binary_.empty() ? daemon_binary().string() : binary_.string());
     if (listen_) {
       argv.push_back("--listen");
       argv.push_back("127.0.0.1:" + std::to_string(port_));
@@ -186,6 +192,7 @@ class DaemonProcess {
 
   std::filesystem::path dir_;
   std::filesystem::path binary_;
+  std::function<std::vector<std::string>(uint16_t)> launcher_;
   std::vector<std::string> args_;
   std::map<std::string, std::string> env_;
   bool listen_;

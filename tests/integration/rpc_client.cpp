@@ -3,7 +3,9 @@
 #include "rpc_client.hpp"
 
 #include <boost/asio/connect.hpp>
+#include <boost/asio/generic/stream_protocol.hpp>
 #include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/local/stream_protocol.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
@@ -17,6 +19,9 @@ namespace beast = boost::beast;
 namespace websocket = beast::websocket;
 namespace net = boost::asio;
 using tcp = net::ip::tcp;
+// TCP and Unix-socket clients share one stream type (one set of Beast instantiations).
+using stream_protocol = net::generic::stream_protocol;
+using Stream = beast::basic_stream<stream_protocol>;
 
 // Runs one asynchronous operation for at most `timeout`; on timeout the stream is
 // cancelled and timed_out returned.
@@ -33,25 +38,39 @@ error_code run_for(net::io_context& ioc, Stream& lowest, Start start, std::chron
   return net::error::timed_out;
 }
 
-tcp::endpoint loopback(uint16_t port) { return tcp::endpoint(net::ip::make_address("127.0.0.1"), port); }
+stream_protocol::endpoint endpoint_of(const Endpoint& to) {
+  if (!to.unix_path.empty()) return net::local::stream_protocol::endpoint(to.unix_path);
+  return tcp::endpoint(net::ip::make_address("127.0.0.1"), to.port);
+}
 
-error_code connect_loopback(net::io_context& ioc, beast::tcp_stream& stream, uint16_t port, std::chrono::milliseconds timeout) {
-  return run_for(ioc, stream, [&](auto done) {
-    stream.async_connect(loopback(port), [done](error_code ec) { done(ec); });
+// Opens (unless already open) and connects; a source address is bound first.
+error_code connect_to(net::io_context& ioc, Stream& stream, const Endpoint& to, std::chrono::milliseconds timeout) {
+  const auto endpoint = endpoint_of(to);
+  error_code ec;
+  if (!stream.socket().is_open()) stream.socket().open(endpoint.protocol(), ec);
+  if (ec) return ec;
+  if (!to.source_address.empty()) {
+    stream.socket().bind(tcp::endpoint(net::ip::make_address(to.source_address), 0), ec);
+    if (ec) return ec;
+  }
+  ec = run_for(ioc, stream, [&](auto done) {
+    stream.async_connect(endpoint, [done](error_code e) { done(e); });
   }, timeout);
+  if (!ec && to.unix_path.empty()) stream.socket().set_option(tcp::no_delay(true), ec);
+  return ec;
 }
 
 }  // namespace
 
-HttpReply http_request(uint16_t port, http::verb verb, const std::string& target, const std::string& body,
+HttpReply http_request(const Endpoint& to, http::verb verb, const std::string& target, const std::string& body,
                        const Headers& headers, std::chrono::milliseconds timeout) {
   net::io_context ioc;
-  beast::tcp_stream stream(ioc);
+  Stream stream(ioc);
   HttpReply reply;
-  reply.ec = connect_loopback(ioc, stream, port, timeout);
+  reply.ec = connect_to(ioc, stream, to, timeout);
   if (reply.ec) return reply;
   http::request<http::string_body> req{verb, target, 11};
-  req.set(http::field::host, "127.0.0.1:" + std::to_string(port));
+  req.set(http::field::host, to.host_header());
   for (const auto& [k, v] : headers) req.set(k, v);
   req.body() = body;
   if (!body.empty() || verb == http::verb::post) req.prepare_payload();
@@ -78,10 +97,10 @@ HttpReply http_request(uint16_t port, http::verb verb, const std::string& target
   return reply;
 }
 
-std::string raw_exchange(uint16_t port, const std::string& bytes, std::chrono::milliseconds timeout) {
+std::string raw_exchange(const Endpoint& to, const std::string& bytes, std::chrono::milliseconds timeout) {
   net::io_context ioc;
-  beast::tcp_stream stream(ioc);
-  if (connect_loopback(ioc, stream, port, timeout)) return {};
+  Stream stream(ioc);
+  if (connect_to(ioc, stream, to, timeout)) return {};
   run_for(ioc, stream, [&](auto done) {
     net::async_write(stream, net::buffer(bytes), [done](error_code ec, std::size_t) { done(ec); });
   }, timeout);
@@ -103,30 +122,29 @@ std::string raw_exchange(uint16_t port, const std::string& bytes, std::chrono::m
 
 struct WsClient::Impl {
   net::io_context ioc;
-  websocket::stream<beast::tcp_stream> ws{ioc};
-  beast::tcp_stream& lowest() { return beast::get_lowest_layer(ws); }
+  websocket::stream<Stream> ws{ioc};
+  Stream& lowest() { return beast::get_lowest_layer(ws); }
 };
 
 WsClient::WsClient() : impl_(std::make_unique<Impl>()) {}
 WsClient::~WsClient() = default;
 
-WsHandshake WsClient::connect(uint16_t port, const Options& o, std::chrono::milliseconds timeout) {
+WsHandshake WsClient::connect(const Endpoint& to, const Options& o, std::chrono::milliseconds timeout) {
   Handshake h;
   auto& stream = impl_->lowest();
   if (o.receive_buffer_bytes > 0) {
-    stream.socket().open(tcp::v4());
+    stream.socket().open(endpoint_of(to).protocol());
     stream.socket().set_option(net::socket_base::receive_buffer_size(o.receive_buffer_bytes));
   }
-  h.ec = connect_loopback(impl_->ioc, stream, port, timeout);
+  h.ec = connect_to(impl_->ioc, stream, to, timeout);
   if (h.ec) return h;
-  stream.socket().set_option(tcp::no_delay(true));
   impl_->ws.set_option(websocket::stream_base::decorator([o](websocket::request_type& req) {
     if (!o.origin.empty()) req.set(http::field::origin, o.origin);
     if (!o.subprotocols.empty()) req.set(http::field::sec_websocket_protocol, o.subprotocols);
   }));
   impl_->ws.read_message_max(64u << 20);
   websocket::response_type res;
-  const std::string host = o.host.empty() ? "127.0.0.1:" + std::to_string(port) : o.host;
+  const std::string host = o.host.empty() ? to.host_header() : o.host;
   h.ec = run_for(impl_->ioc, stream, [&](auto done) {
     impl_->ws.async_handshake(res, host, "/ws", [done](error_code ec) { done(ec); });
   }, timeout);

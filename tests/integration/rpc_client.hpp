@@ -34,21 +34,44 @@ struct HttpReply {
 
 using Headers = std::vector<std::pair<std::string, std::string>>;
 
+// Where a client connects: 127.0.0.1:PORT (a port converts to this), optionally from another
+// loopback source address, or the daemon's Unix socket.
+struct Endpoint {
+  Endpoint(uint16_t p) : port(p) {}  // NOLINT(google-explicit-constructor): every test passes a port
+  static Endpoint unix_socket(std::string path) {
+    Endpoint e(0);
+    e.unix_path = std::move(path);
+    return e;
+  }
+  Endpoint from(std::string source) const {
+    Endpoint e = *this;
+    e.source_address = std::move(source);
+    return e;
+  }
+  std::string host_header() const { return unix_path.empty() ? "127.0.0.1:" + std::to_string(port) : "localhost"; }
+
+  uint16_t port = 0;
+  std::string unix_path;       // set: the Unix socket instead of TCP
+  std::string source_address;  // TCP: the client socket is bound here first ("127.0.0.2")
+};
+
 // One request on a connection of its own.
-HttpReply http_request(uint16_t port, http::verb verb, const std::string& target, const std::string& body = {},
+HttpReply http_request(const Endpoint& to, http::verb verb, const std::string& target, const std::string& body = {},
                        const Headers& headers = {}, std::chrono::milliseconds timeout = 10s);
 
 // POST /rpc with a body given as text (malformed input) or as JSON.
-inline HttpReply rpc_post_text(uint16_t port, const std::string& body, Headers headers = {}) {
+inline HttpReply rpc_post_text(const Endpoint& to, const std::string& body, Headers headers = {},
+                               std::chrono::milliseconds timeout = 10s) {
   headers.emplace_back("Content-Type", "application/json");
-  return http_request(port, http::verb::post, "/rpc", body, headers);
+  return http_request(to, http::verb::post, "/rpc", body, headers, timeout);
 }
-inline HttpReply rpc_post(uint16_t port, const json& body, Headers headers = {}) {
-  return rpc_post_text(port, body.dump(), std::move(headers));
+inline HttpReply rpc_post(const Endpoint& to, const json& body, Headers headers = {},
+                          std::chrono::milliseconds timeout = 10s) {
+  return rpc_post_text(to, body.dump(), std::move(headers), timeout);
 }
 
 // Sends raw bytes, half-closes, and returns whatever the server answered until it closed.
-std::string raw_exchange(uint16_t port, const std::string& bytes, std::chrono::milliseconds timeout = 5s);
+std::string raw_exchange(const Endpoint& to, const std::string& bytes, std::chrono::milliseconds timeout = 5s);
 
 struct WsOptions {
   std::string host;              // Host header; 127.0.0.1:PORT when empty
@@ -87,7 +110,7 @@ class WsClient {
   WsClient(const WsClient&) = delete;
   WsClient& operator=(const WsClient&) = delete;
 
-  Handshake connect(uint16_t port, const Options& o = Options(), std::chrono::milliseconds timeout = 5s);
+  Handshake connect(const Endpoint& to, const Options& o = Options(), std::chrono::milliseconds timeout = 5s);
   bool send_text(const std::string& text, std::chrono::milliseconds timeout = 5s);
   bool send(const json& j) { return send_text(j.dump()); }
   Frame read(std::chrono::milliseconds timeout = 5s);

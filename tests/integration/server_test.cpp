@@ -673,8 +673,10 @@ TEST_F(ServerAuth, WebSocketAuthTimeout) {
 // ---- process lifecycle ------------------------------------------------------------
 
 TEST(ServerLifecycle, RefusesToListenBeyondLoopbackWithoutAToken) {
-  // Checked before anything is bound, so nothing listens on the network even briefly.
-  DaemonProcess d({"--listen", "0.0.0.0:" + std::to_string(free_loopback_port())}, {}, /*listen=*/false);
+  // Checked before anything is bound, so nothing listens on the network even briefly. With a
+  // state directory the daemon would generate a token there (access_test.cpp, on loopback).
+  DaemonProcess d({"--listen", "0.0.0.0:" + std::to_string(free_loopback_port()), "--state-dir", ""},
+                  {{"STATE_DIRECTORY", ""}}, /*listen=*/false);
   d.spawn();
   const auto status = d.wait_exit(10s);
   ASSERT_TRUE(status.has_value());

@@ -128,6 +128,43 @@ TEST(ConfigTest, TokenRules) {
   std::filesystem::remove(path);
 }
 
+TEST(ConfigTest, AccessKeys) {
+  auto cl = parse_command_line({});
+  ASSERT_TRUE(cl.ok());
+  EXPECT_EQ(cl->config.max_connections_per_client, 16);
+  EXPECT_EQ(cl->config.unix_socket_mode, 0660u);
+  EXPECT_FALSE(cl->config.require_token_on_loopback);
+  Config c;
+  ASSERT_TRUE(apply_config_text(c,
+                                "unix_socket = /run/shimmercal/api.sock\nunix_socket_mode = 0640\n"
+                                "require_token_on_loopback = yes\ntoken_share_file = /run/shimmercal/token\n"
+                                "max_connections_per_client = 4\n",
+                                "shimmercald.conf")
+                  .ok());
+  EXPECT_EQ(c.unix_socket, "/run/shimmercal/api.sock");
+  EXPECT_EQ(c.unix_socket_mode, 0640u);
+  EXPECT_TRUE(c.require_token_on_loopback);
+  EXPECT_EQ(c.token_share_file, "/run/shimmercal/token");
+  EXPECT_EQ(c.max_connections_per_client, 4);
+  for (const char* bad : {"660x", "0800", "01777", "", "rw-rw----"}) {
+    auto r = parse_command_line({"--unix-socket-mode", bad});
+    EXPECT_FALSE(r.ok()) << bad;
+    if (!r.ok()) {
+      EXPECT_NE(r.error().message.find("--unix-socket-mode"), std::string::npos);
+    }
+  }
+  // A socket every local account may write to is worth a warning: they all get in without a token.
+  Config open;
+  open.unix_socket = "/run/shimmercal/api.sock";
+  open.unix_socket_mode = 0666;
+  auto w = finalise(open);
+  ASSERT_TRUE(w.ok());
+  ASSERT_EQ(w->size(), 1u);
+  EXPECT_NE(w->front().find("every local user"), std::string::npos);
+  EXPECT_NE(config_reference_markdown().find("| `unix_socket_mode` | `--unix-socket-mode MODE` | `0660` |"),
+            std::string::npos);
+}
+
 TEST(ConfigTest, ReferenceListsEveryKey) {
   const std::string doc = config_reference_markdown();
   for (const char* k : {"listen", "token_file", "allowed_hosts", "allowed_origins", "web_root", "state_dir", "max_batch",
