@@ -2,7 +2,7 @@
 // loopback, its emulator control channel, Debian's Chromium driven by playwright-core, and
 // artefacts (screenshots) written where CTest can keep them. Everything is bounded in time.
 import { spawn } from 'node:child_process';
-import { mkdtempSync, rmSync, mkdirSync, readFileSync, existsSync, copyFileSync } from 'node:fs';
+import { mkdtempSync, rmSync, mkdirSync, readFileSync, existsSync, copyFileSync, writeFileSync } from 'node:fs';
 import http from 'node:http';
 import net from 'node:net';
 import os from 'node:os';
@@ -89,10 +89,11 @@ export class Control {
   }
 }
 
-// The real daemon. `devices` emulated Shimmers (sim-1 ..), optional profiles, token, extra args.
+// The real daemon. `devices` emulated Shimmers (sim-1 ..), optional profiles, token (given as
+// --token, or with `tokenFile` in a mode-0600 file given as --token-file), extra args.
 export class Daemon {
-  constructor({ devices = 1, profiles = [], token = null, fast = false, args = [], stateDir = null } = {}) {
-    this.opts = { devices, profiles, token, fast, args };
+  constructor({ devices = 1, profiles = [], token = null, tokenFile = false, fast = false, args = [], stateDir = null } = {}) {
+    this.opts = { devices, profiles, token, tokenFile, fast, args };
     this.dir = mkdtempSync(path.join(os.tmpdir(), 'shimmercal-web-'));
     this.stateDir = stateDir || path.join(this.dir, 'state');
     this.logs = '';
@@ -106,7 +107,11 @@ export class Daemon {
       '--web-root', path.join(SOURCE_DIR, 'web'), '--log-target', 'stderr', '--log-level', 'info',
       '--simulate', String(o.devices), '--simulate-control-port', String(this.controlPort)];
     if (o.profiles.length) argv.push('--simulate-profiles', o.profiles.join(','));
-    if (o.token) argv.push('--token', o.token);
+    if (o.token && o.tokenFile) {
+      const file = path.join(this.dir, 'token');
+      writeFileSync(file, `${o.token}\n`, { mode: 0o600 });
+      argv.push('--token-file', file);
+    } else if (o.token) argv.push('--token', o.token);
     if (o.fast) argv.push('--simulate-fast');
     argv.push(...o.args);
     this.proc = spawn(DAEMON, argv, { stdio: ['ignore', 'pipe', 'pipe'] });
