@@ -85,7 +85,8 @@ void register_server_methods(MethodTable& table, const ServerService& server) {
           "wrong token, is answered with `unauthorized` and the connection is closed (1008). Browsers can "
           "instead offer the subprotocols `shimmercal.v1` and `bearer.TOKEN` when opening the socket. Over "
           "HTTP send `Authorization: Bearer TOKEN` with every request instead. Without a configured token "
-          "every connection is already authenticated and this succeeds.",
+          "every connection is already authenticated and this succeeds; so is every connection over the "
+          "daemon's Unix socket, which needs no login (a wrong token is still refused).",
       .params = Schema::object({required_field("token", Schema::string().max_length(1024))}),
       .result = Schema::object({required_field("authenticated", Schema::boolean().describe("always true"))}),
       .errors = {"unauthorized"},

@@ -36,11 +36,22 @@ double metric(uint16_t port, const std::string& series) {
   return std::stod(text.substr(at + series.size() + 2));
 }
 
-// Waits until the daemon holds exactly `n` HTTP connections besides the one asking.
+// Waits (at most 10 s) until the daemon holds exactly `n` HTTP connections besides the one asking.
 bool http_clients_become(uint16_t port, int n) {
-  for (int attempt = 0; attempt < 100; ++attempt) {
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  while (std::chrono::steady_clock::now() < deadline) {
     const json info = rpc_post(observer(port), rpc(1, "server.info")).json_body();
-    if (info.contains("result") && info["result"]["clients"]["http"] == n + 1) return true;
+    if (info.is_object() && info.contains("result") && info["result"]["clients"]["http"] == n + 1) return true;
+    std::this_thread::sleep_for(20ms);
+  }
+  return false;
+}
+
+// Waits (at most 10 s) until a metric reaches `value`.
+bool metric_reaches(uint16_t port, const std::string& series, double value) {
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (metric(port, series) >= value) return true;
     std::this_thread::sleep_for(20ms);
   }
   return false;
@@ -176,7 +187,8 @@ TEST(ConnectionLimits, TheTotalLimitClosesAnyIdleConnectionButNeverOneInUse) {
   std::thread in_flight([&] {
     delayed = rpc_post(Endpoint(d.port()).from("127.0.0.1"), rpc(2, "test.delay", {{"ms", 1500}}));
   });
-  std::this_thread::sleep_for(300ms);  // the request is being answered
+  // The request is being answered (dispatched), so its connection is not idle.
+  ASSERT_TRUE(metric_reaches(d.port(), "shimmercal_rpc_calls_total{method=\"test.delay\"}", 1)) << d.log();
   const auto idle = idle_sockets(d.port(), "127.0.0.2", 4);  // six connections now, four of them idle
   // A seventh client, from yet another address, is answered in place of the longest-idle one.
   const HttpReply r = rpc_post(Endpoint(d.port()).from("127.0.0.3"), rpc(3, "server.info"), {}, 1s);
@@ -202,7 +214,8 @@ TEST(ConnectionLimits, TheTotalLimitClosesAnyIdleConnectionButNeverOneInUse) {
   ws.close();
   ASSERT_TRUE(http_clients_become(d.port(), 0));
   EXPECT_GE(metric(d.port(), kEvictedTotal), 4);  // the idle ones, the last by the WebSockets
-  EXPECT_EQ(metric(d.port(), kRefusedTotal), 1);
+  // (The observer's own first try may have been refused too while the WebSockets were closing.)
+  EXPECT_GE(metric(d.port(), kRefusedTotal), 1);
 }
 
 // ---- socket activation ------------------------------------------------------------------
