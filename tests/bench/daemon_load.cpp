@@ -166,6 +166,10 @@ int main(int argc, char** argv) {
                                        "--max-connections", "1000", "--rate-limit-per-s", "100000",
                                        "--rate-limit-burst", "100000", "--send-queue-messages", "4096"};
   if (o.io_threads > 0) daemon_args.insert(daemon_args.end(), {"--io-threads", std::to_string(o.io_threads)});
+  // Every subscriber (and the control client) connects from 127.0.0.1, and WebSockets are
+  // never evicted: beyond 16 they need the per-client limit raised. Only then, so that an A/B
+  // run against a daemon older than the key still starts.
+  if (o.subscribers + 1 > 16) daemon_args.insert(daemon_args.end(), {"--max-connections-per-client", "1000"});
   DaemonProcess daemon(daemon_args);
   if (!o.daemon_binary.empty()) daemon.set_binary(o.daemon_binary);
   if (!daemon.start()) {

@@ -19,7 +19,9 @@ DaemonProcess& daemon_under_test() {
   static std::unique_ptr<DaemonProcess> d = [] {
     auto p = std::make_unique<DaemonProcess>(std::vector<std::string>{
         "--test-source", "--log-level", "warn", "--send-queue-messages", "100000", "--rate-limit-per-s", "1000000",
-        "--rate-limit-burst", "1000000", "--max-connections", "1000"});
+        "--rate-limit-burst", "1000000", "--max-connections", "1000",
+        // The fan-out's 50 WebSocket clients all come from 127.0.0.1.
+        "--max-connections-per-client", "1000"});
     if (!p->start()) {
       std::fprintf(stderr, "shimmercald did not start:\n%s\n", p->log().c_str());
       std::exit(1);
