@@ -5,6 +5,9 @@
 #include <fmt/format.h>
 
 namespace shimmercal::api {
+
+Schema::Schema(Type t) : type_(t) {}
+
 namespace {
 
 std::string type_phrase(Schema::Type t) {

@@ -66,7 +66,8 @@ class Schema {
   static Result<Schema> from_json_schema(const nlohmann::json& schema);
 
  private:
-  explicit Schema(Type t) : type_(t) {}
+  // Out of line: an inline constructor needs Field complete (clang checks it here).
+  explicit Schema(Type t);
 
   Type type_;
   std::string description_;

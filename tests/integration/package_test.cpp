@@ -211,37 +211,27 @@ TEST(ManPages, GeneratedFromTheTablesAndValidRoff) {
 
 // ---- the packaged config file ------------------------------------------------------------
 
-// Keys of the shared-machine setup that the daemon learns with the access work (a Unix
-// socket, the token on loopback, per-client limits). Until this daemon knows them the check
-// below leaves them out of the parse; once it does, they are parsed like every other key.
-const std::set<std::string> kKeysOfTheAccessWork = {"unix_socket", "unix_socket_mode", "require_token_on_loopback",
-                                                    "token_share_file", "max_connections_per_client"};
-
+// Every key of the packaged config has a comment and is one the daemon knows, and the daemon
+// reads the file as the unit passes it.
 TEST(ConfigExample, EveryKeyExplainedAndAcceptedByTheDaemon) {
   const fs::path example = source_dir() / "systemd" / "shimmercald.conf";
   const std::set<std::string> known = daemon_keys();
   ASSERT_GT(known.size(), 20u);
   std::istringstream in(read_text(example));
-  std::string parsed;
   bool comment_before = false;
   int keys = 0;
   for (std::string line; std::getline(in, line);) {
     if (line.empty()) { comment_before = false; continue; }
-    if (line[0] == '#') { comment_before = true; parsed += line + "\n"; continue; }
+    if (line[0] == '#') { comment_before = true; continue; }
     const std::string key = line.substr(0, line.find_first_of(" ="));
     ++keys;
     EXPECT_TRUE(comment_before) << key << " has no comment saying why";
-    EXPECT_TRUE(known.count(key) || kKeysOfTheAccessWork.count(key)) << "unknown key " << key;
-    if (known.count(key)) parsed += line + "\n";
+    EXPECT_TRUE(known.count(key)) << "unknown key " << key;
   }
   EXPECT_GE(keys, 8);
-  // The daemon reads the file as the unit passes it (--version parses and exits).
-  const fs::path dir = make_temp_dir("conf");
-  std::ofstream(dir / "shimmercald.conf") << parsed;
-  const Output o = sh(quoted(daemon_binary()) + " --config " + quoted(dir / "shimmercald.conf") + " --version");
+  // --version parses the whole configuration, then exits.
+  const Output o = sh(quoted(daemon_binary()) + " --config " + quoted(example) + " --version");
   EXPECT_EQ(o.status, 0) << o.out;
-  std::error_code ec;
-  fs::remove_all(dir, ec);
 }
 
 // ---- the dashboard of a build-tree binary ------------------------------------------------
