@@ -166,7 +166,7 @@ Result<nlohmann::json> Schema::validate(const nlohmann::json& value, const std::
         return out;
       }
       for (const auto& [key, v] : value.items()) {
-        const bool known = std::any_of(fields_.begin(), fields_.end(), [&](const Field& f) { return f.name == key; });
+        const bool known = std::any_of(fields_.begin(), fields_.end(), [&key = key](const Field& f) { return f.name == key; });
         if (!known && open_) {
           out[key] = v;
         } else if (!known) {
