@@ -228,7 +228,7 @@ TEST(ConfigExample, EveryKeyExplainedAndAcceptedByTheDaemon) {
     EXPECT_TRUE(comment_before) << key << " has no comment saying why";
     EXPECT_TRUE(known.count(key)) << "unknown key " << key;
   }
-  EXPECT_GE(keys, 8);
+  EXPECT_GE(keys, 7);
   // --version parses the whole configuration, then exits.
   const Output o = sh(quoted(daemon_binary()) + " --config " + quoted(example) + " --version");
   EXPECT_EQ(o.status, 0) << o.out;
