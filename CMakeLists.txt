@@ -64,6 +64,9 @@ find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBSERIALPORT REQUIRED IMPORTED_TARGET libserialport)
 pkg_check_modules(LIBSYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+# The lab's MQTT broker (daemon/mqtt, `shimmercal lab`): libmosquitto, and OpenSSL for its TLS.
+pkg_check_modules(LIBMOSQUITTO REQUIRED IMPORTED_TARGET libmosquitto)
+find_package(OpenSSL REQUIRED)
 
 include(cmake/Install.cmake)
 

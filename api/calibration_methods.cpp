@@ -514,4 +514,21 @@ std::unique_ptr<AppParameterSource> make_app_parameter_source(DeviceService& dev
   return std::make_unique<CalibrationParameterSource>(devices, calibration);
 }
 
+json app_parameters_json(const AppParameters& a) {
+  json j = {{"sensor", sensors::sensor_api_name(a.sensor)},
+            {"range_code", a.range_code},
+            {"full_scale", a.full_scale},
+            {"parameters", formats::parameters_to_json(a.parameters)},
+            {"units", formats::parameter_units_json(a.sensor, a.output_unit)},
+            {"origin", a.origin},
+            {"output_unit", a.output_unit},
+            {"set_at", a.set_at}};
+  if (!a.run.empty()) j["run"] = a.run;
+  if (a.history_id) j["history_id"] = *a.history_id;
+  if (!a.method.empty()) j["method"] = a.method;
+  if (!a.solved_at.empty()) j["solved_at"] = a.solved_at;
+  if (!a.quality.empty()) j["quality"] = formats::figures_to_json(a.quality);
+  return j;
+}
+
 }  // namespace shimmercal::api

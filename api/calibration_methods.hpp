@@ -15,6 +15,10 @@ namespace shimmercal::api {
 
 // calibration.solve runs the solver and records the run in the history (an fsync): it works
 // through `run` (BlockingRunner, api/dispatcher.hpp) and replies from there.
+// The JSON form of one set of application parameters (calibration.status, calibration.solve's
+// `app`, the lab's solutions topic).
+nlohmann::json app_parameters_json(const AppParameters& a);
+
 void register_calibration_methods(MethodTable& table, CalibrationService& calibration, BlockingRunner run = {});
 // params.set.
 void register_parameter_methods(MethodTable& table, DeviceService& devices, CalibrationService& calibration);

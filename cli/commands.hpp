@@ -6,6 +6,9 @@
 #include <string_view>
 #include <vector>
 
+#include "cli/rpc_client.hpp"
+#include "core/util/error.hpp"
+
 namespace shimmercal::cli {
 
 // Exit codes (documented in --help).
@@ -36,6 +39,7 @@ int run_solve(Args& args);
 int run_simulate(Args& args);
 int run_history(Args& args);
 int run_params(Args& args);
+int run_lab(Args& args);
 // --help text and shimmercal(1), from one table of topics (cli/help.cpp).
 void print_help(std::string_view topic);
 std::string man_page_roff();
@@ -45,5 +49,9 @@ std::string man_page_roff();
 // neither: the state directory shimmercald takes from the environment ($STATE_DIRECTORY under
 // systemd). Empty, with `usage_error` set, when none of them says where it is.
 std::string history_file_from_args(Args& args, std::string& usage_error);
+
+// The daemon a command talks to: --url, else $SHIMMERCAL_URL, else kDefaultDaemonUrl; the token from
+// --token-file FILE or $SHIMMERCAL_TOKEN.
+Result<DaemonEndpoint> endpoint_from(const std::optional<std::string>& url, const std::optional<std::string>& token_file);
 
 }  // namespace shimmercal::cli

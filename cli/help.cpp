@@ -14,7 +14,7 @@ namespace {
 using formats::ManBlock;
 
 struct HelpTopic {
-  std::string name;                 // the subcommand: solve, simulate, history, params
+  std::string name;                 // the subcommand: solve, simulate, history, params, lab
   std::vector<std::string> usage;   // synopsis lines
   std::vector<std::string> about;   // paragraphs before the entries
   std::vector<ManBlock> entries;    // options or subcommands
@@ -97,12 +97,28 @@ const std::vector<HelpTopic>& topics() {
        {"DAEMON: --url http://HOST:PORT, or unix:PATH for the daemon's Unix socket (default $SHIMMERCAL_URL, else "
         "http://127.0.0.1:8750) and, when the daemon needs one (never over the Unix socket), the token: "
         "--token-file FILE, or the environment variable SHIMMERCAL_TOKEN. Standard output without --out."}},
+      {"lab",
+       {"shimmercal lab [list] --mqtt mqtt://HOST:PORT [BROKER] [--json] [--wait-ms N]",
+        "shimmercal lab call HOST METHOD [PARAMS-JSON] --mqtt mqtt://HOST:PORT [BROKER] [--token-file FILE] "
+        "[--timeout-ms N]"},
+       {"Every shimmercald of a lab through its MQTT broker (docs/lab.md)."},
+       {ManBlock::entry("list", "every host and device the broker knows from the retained topics: each host online "
+                                "or OFFLINE (its last will), each device with its state (unreachable when its host "
+                                "is offline), hardware, firmware, battery, lease holder and calibration progress; "
+                                "--json prints {\"hosts\": [...]}. Waits --wait-ms (default 500) for the retained "
+                                "messages."),
+        ManBlock::entry("call", "one JSON-RPC call to HOST through the broker (MQTT 5 request/response); prints the "
+                                "result, or the error with its hint (exit 1). The token: --token-file FILE or "
+                                "SHIMMERCAL_TOKEN; a host answers only with its token, and not at all without one "
+                                "configured. --timeout-ms (default 60000).")},
+       {"BROKER: --mqtt URL (or the environment variable SHIMMERCAL_MQTT; mqtts:// with --ca-file FILE), "
+        "--credentials-file FILE (username line, password line), --prefix P (default shimmercal)."}},
   };
   return table;
 }
 
 const std::vector<std::string> kGeneralUsage = {
-    "shimmercal --help | shimmercal help [solve|simulate|history|params] | shimmercal --version",
+    "shimmercal --help | shimmercal help [solve|simulate|history|params|lab] | shimmercal --version",
     "shimmercal --print-man-page"};
 const char* const kExitStatus =
     "Exit status: 0 when at least one method produced a solution (or the command succeeded), 1 when nothing was "
@@ -169,7 +185,8 @@ std::string man_page_roff() {
       {"ENVIRONMENT",
        {ManBlock::entry("STATE_DIRECTORY", "where history and params export --history look for history.sqlite "
                                            "when neither --state-dir nor --db is given"),
-        ManBlock::entry("SHIMMERCAL_TOKEN", "the daemon's access token, when --token-file is not given")}});
+        ManBlock::entry("SHIMMERCAL_TOKEN", "the daemon's access token, when --token-file is not given"),
+        ManBlock::entry("SHIMMERCAL_MQTT", "the lab's MQTT broker for shimmercal lab, when --mqtt is not given")}});
   page.sections.push_back(
       {"EXAMPLES",
        {ManBlock::example("shimmercal simulate --sensor gyro --seed 7 > gyro.jsonl\n"

@@ -96,7 +96,8 @@ int main(int argc, char** argv) {
   if (command == "simulate") return run_simulate(args);
   if (command == "history") return run_history(args);
   if (command == "params") return run_params(args);
-  std::fprintf(stderr, "shimmercal: unknown command \"%s\" (solve, simulate, history, params, help, --version)\n",
+  if (command == "lab") return run_lab(args);
+  std::fprintf(stderr, "shimmercal: unknown command \"%s\" (solve, simulate, history, params, lab, help, --version)\n",
                argv[1]);
   return kExitUsage;
 }

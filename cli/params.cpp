@@ -226,24 +226,6 @@ int run_export_history(const std::string& id_text, const std::string& history_fi
   return emit(formats::write_parameter_file(*file), out);
 }
 
-// --url / $SHIMMERCAL_URL, --token-file / $SHIMMERCAL_TOKEN.
-Result<DaemonEndpoint> endpoint_from(const std::optional<std::string>& url, const std::optional<std::string>& token_file) {
-  DaemonEndpoint d;
-  if (url) d.url = *url;
-  else if (const char* env = std::getenv("SHIMMERCAL_URL"); env && *env) d.url = env;
-  if (token_file) {
-    auto text = read_text_file(*token_file);
-    if (!text) return text.error();
-    const auto first = text->find_first_not_of(" \t\r\n");
-    const auto last = text->find_last_not_of(" \t\r\n");
-    d.token = first == std::string::npos ? std::string() : text->substr(first, last - first + 1);
-    if (d.token.empty()) return make_error("invalidToken", fmt::format("the token file {} is empty", *token_file));
-  } else if (const char* env = std::getenv("SHIMMERCAL_TOKEN")) {
-    d.token = env;
-  }
-  return d;
-}
-
 // A daemon call's failure; an address that is no address is a usage error.
 int daemon_fail(const Error& e) {
   if (e.code == "invalidUrl") return usage(e.message);
@@ -267,6 +249,24 @@ int print_import(const json& r) {
 }
 
 }  // namespace
+
+// --url / $SHIMMERCAL_URL, --token-file / $SHIMMERCAL_TOKEN.
+Result<DaemonEndpoint> endpoint_from(const std::optional<std::string>& url, const std::optional<std::string>& token_file) {
+  DaemonEndpoint d;
+  if (url) d.url = *url;
+  else if (const char* env = std::getenv("SHIMMERCAL_URL"); env && *env) d.url = env;
+  if (token_file) {
+    auto text = read_text_file(*token_file);
+    if (!text) return text.error();
+    const auto first = text->find_first_not_of(" \t\r\n");
+    const auto last = text->find_last_not_of(" \t\r\n");
+    d.token = first == std::string::npos ? std::string() : text->substr(first, last - first + 1);
+    if (d.token.empty()) return make_error("invalidToken", fmt::format("the token file {} is empty", *token_file));
+  } else if (const char* env = std::getenv("SHIMMERCAL_TOKEN")) {
+    d.token = env;
+  }
+  return d;
+}
 
 int run_params(Args& args) {
   const std::string sub = args.take_subcommand();

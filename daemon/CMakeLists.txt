@@ -6,6 +6,7 @@ add_subdirectory(devices)
 add_subdirectory(calibration)
 add_subdirectory(server)
 add_subdirectory(storage)
+add_subdirectory(mqtt)
 
 include(GNUInstallDirs)
 
@@ -15,6 +16,7 @@ include(GNUInstallDirs)
 add_library(shimmercald_lib STATIC access_token.cpp app.cpp config.cpp device_publisher.cpp logging.cpp manual.cpp
   socket_activation.cpp systemd_notify.cpp test_source.cpp web_root.cpp)
 target_link_libraries(shimmercald_lib PUBLIC shimmercal_server shimmercal_devices shimmercal_calibration shimmercal_simhost shimmercal_storage
+  shimmercal_mqtt
   PkgConfig::LIBSYSTEMD PRIVATE shimmercal_warnings)
 target_compile_definitions(shimmercald_lib PRIVATE SHIMMERCAL_VERSION="${PROJECT_VERSION}")
 # The dashboard relative to the installed executable (sbin -> share/shimmercal/web), so one

@@ -32,6 +32,8 @@
 #include "daemon/devices/device_manager.hpp"
 #include "daemon/devices/parameter_folder.hpp"
 #include "daemon/logging.hpp"
+#include "daemon/mqtt/lab_bridge.hpp"
+#include "daemon/mqtt/mqtt_link.hpp"
 #include "daemon/server/iso_time.hpp"
 #include "daemon/server/server.hpp"
 #include "daemon/server/stream_registry.hpp"
@@ -268,6 +270,8 @@ struct Daemon::Impl {
     watchdog_timer.reset();
     drain_timer.reset();
     server.reset();
+    lab_bridge.reset();
+    mqtt_link.reset();
     if (publisher) publisher->stop();
     if (calibration) calibration->shutdown();
     emulator.reset();
@@ -348,9 +352,21 @@ struct Daemon::Impl {
     signals->async_wait([this](const boost::system::error_code& ec, int n) {
       if (!ec) begin_drain(n);
     });
-    server->drain([this] {
+    // The loop stops once the connections are closed and the lab's broker has heard that
+    // this host goes offline (at most 2 s of flushing).
+    auto pending = std::make_shared<int>(lab_bridge ? 2 : 1);
+    auto one_done = [this, pending] {
+      if (--*pending == 0) io->stop();
+    };
+    if (lab_bridge) {
+      lab_bridge->stop(std::chrono::seconds(2), [this, one_done] {
+        log->info("left the MQTT broker");
+        one_done();
+      });
+    }
+    server->drain([this, one_done] {
       log->info("all connections closed");
-      io->stop();
+      one_done();
     });
     drain_timer = std::make_unique<net::steady_timer>(*io, std::chrono::milliseconds(config.drain_timeout_ms));
     drain_timer->async_wait([this](const boost::system::error_code& ec) {
@@ -498,6 +514,7 @@ struct Daemon::Impl {
     if (auto problem = calibration->load(); !problem.empty()) log->warn("{}", problem);
     publisher->start();
     if (auto r = start_simulation(); !r) return fail(r.error());
+    if (auto r = start_lab(); !r) return fail(r.error());
 
     signals = std::make_unique<net::signal_set>(*io, SIGTERM, SIGINT);
     signals->async_wait([this](const boost::system::error_code& ec, int n) {
@@ -563,6 +580,58 @@ struct Daemon::Impl {
     return {};
   }
 
+  // The lab's broker (mqtt_url, docs/lab.md): this host's status, devices, events and
+  // solutions on its topics, and JSON-RPC requests from it when a token is configured.
+  Result<void> start_lab() {
+    if (config.mqtt_url.empty()) return {};
+    auto url = lab::parse_mqtt_url(config.mqtt_url);
+    if (!url) return url.error();
+    const lab::Topics topics{config.mqtt_topic_prefix, config.host_name};
+    lab::StatusInfo info;
+    info.host = config.host_name;
+    info.version = SHIMMERCAL_VERSION;
+    info.api_version = api::kApiVersion;
+    info.started_at = status.status().started_at;
+    info.rpc = !config.token.empty();
+    if (const auto bound = server->bound(); !bound.empty()) {
+      // An unspecified address is reached through the host's name.
+      std::string where = bound.front().to_string();
+      if (where.starts_with("0.0.0.0:")) where = config.host_name + where.substr(7);
+      else if (where.starts_with("[::]:")) where = config.host_name + where.substr(4);
+      info.dashboard_url = "http://" + where + "/";
+    }
+    mqtt::BridgeOptions bridge;
+    bridge.topics = topics;
+    bridge.status = info;
+    bridge.rpc = info.rpc;
+    bridge.token_matches = [this](std::string_view token) { return status.token_matches(token); };
+    bridge.rate_limit_per_s = config.rate_limit_per_s;
+    bridge.rate_limit_burst = config.rate_limit_burst;
+    for (const auto& d : config.mqtt_data) {  // ID@HZ, checked by finalise()
+      const auto at = d.rfind('@');
+      bridge.data.push_back({d.substr(0, at), std::stod(d.substr(at + 1))});
+    }
+    mqtt::LinkOptions link;
+    link.url = *url;
+    link.ca_file = config.mqtt_ca_file;
+    link.username = config.mqtt_username;
+    link.password = config.mqtt_password;
+    // The pid keeps two daemons that were given the same host name from taking each other's
+    // session over in a loop; their topics still collide, which the log of both shows.
+    link.client_id = fmt::format("shimmercald-{}-{}", config.host_name, ::getpid());
+    link.keepalive_s = config.mqtt_keepalive_s;
+    link.will_topic = topics.status();
+    link.will_payload = lab::status_payload(info, false, "connection lost").dump();
+    link.max_queued = static_cast<std::size_t>(config.mqtt_queue_messages);
+    mqtt_link = std::make_unique<mqtt::Link>(*io, std::move(link), blocking_runner(), metrics);
+    lab_bridge = std::make_unique<mqtt::LabBridge>(*io, *mqtt_link, *device_manager, *calibration, *publisher, hub,
+                                                   *dispatcher, metrics, std::move(bridge));
+    lab_bridge->start();
+    log->info("lab: {} as host {} (topics {}/...), RPC {}", url->to_string(), config.host_name, topics.base(),
+              info.rpc ? "on" : "off (no token)");
+    return {};
+  }
+
   int fail(const Error& e) {
     log->error("{}{}", e.message, e.hint.empty() ? "" : " (" + e.hint + ")");
     systemd::status("failed: " + e.message);
@@ -588,6 +657,8 @@ struct Daemon::Impl {
   const api::AppParameterSource* app_parameters = nullptr;  // the calibration service's
   std::unique_ptr<simhost::EmulatorHost> emulator;
   std::unique_ptr<server::Server> server;
+  std::unique_ptr<mqtt::Link> mqtt_link;
+  std::unique_ptr<mqtt::LabBridge> lab_bridge;
   std::unique_ptr<net::signal_set> signals;
   std::unique_ptr<net::steady_timer> watchdog_timer;
   std::unique_ptr<net::steady_timer> drain_timer;

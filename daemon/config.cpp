@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <charconv>
@@ -11,6 +12,8 @@
 #include <optional>
 #include <set>
 #include <sstream>
+
+#include "core/lab/lab_topics.hpp"
 
 namespace shimmercal::daemon {
 namespace {
@@ -212,6 +215,28 @@ const std::vector<Key>& keys() {
                         "(logged), -1: none"));
     k.push_back(bool_key("simulate_fast", &Config::simulate_fast,
                          "emulated devices stream as fast as the daemon reads instead of in real time"));
+    k.push_back(string_key("mqtt_url", "URL", &Config::mqtt_url,
+                           "the lab's MQTT broker, mqtt://HOST:PORT or mqtts://HOST:PORT (docs/lab.md); empty: no "
+                           "MQTT"));
+    k.push_back(string_key("mqtt_ca_file", "FILE", &Config::mqtt_ca_file,
+                           "CA certificate file (PEM) that verifies an mqtts:// broker"));
+    k.push_back(string_key("mqtt_credentials_file", "FILE", &Config::mqtt_credentials_file,
+                           "the broker's username (first line) and password (second line) for this daemon; keep it "
+                           "mode 0600; empty: connect without credentials"));
+    k.push_back(string_key("host_name", "NAME", &Config::host_name,
+                           "this host's name in the lab's topics (letters, digits, - and .); empty: the machine's "
+                           "host name"));
+    k.push_back(string_key("mqtt_topic_prefix", "PREFIX", &Config::mqtt_topic_prefix,
+                           "first topic level(s) of everything published (PREFIX/HOST/...)"));
+    k.push_back(int_key("mqtt_queue_messages", &Config::mqtt_queue_messages, 1, 1 << 20,
+                        "MQTT messages not yet written to the broker's socket beyond which new ones are dropped "
+                        "(counted in /metrics)"));
+    k.push_back(int_key("mqtt_keepalive_s", &Config::mqtt_keepalive_s, 5, 600,
+                        "MQTT keep-alive: a silent broker is given up after 1.5 times this; the last will is "
+                        "sent as late"));
+    k.push_back(list_key("mqtt_data", "ID@HZ,...", &Config::mqtt_data,
+                         "devices whose calibrated samples are published on PREFIX/HOST/data/ID, each at HZ "
+                         "(decimated from the device's rate) while it streams; empty: none"));
     return k;
   }();
   return table;
@@ -236,6 +261,48 @@ Result<std::string> read_file(const std::string& path, const char* what) {
   std::ostringstream s;
   s << in.rdbuf();
   return s.str();
+}
+
+// The MQTT keys: the URL, host name and prefix checked, the credentials file read.
+Result<void> finalise_mqtt(Config& config) {
+  if (config.host_name.empty()) {
+    char name[256] = {};
+    if (::gethostname(name, sizeof name - 1) == 0) config.host_name = name;
+    // A fully qualified name keeps its first label: topics name hosts as people do.
+    if (const auto dot = config.host_name.find('.'); dot != std::string::npos) config.host_name.resize(dot);
+  }
+  if (config.mqtt_url.empty()) return {};
+  if (auto u = lab::parse_mqtt_url(config.mqtt_url); !u) {
+    return u.error();
+  } else if (u->tls && config.mqtt_ca_file.empty()) {
+    return bad_value("mqtt_url is mqtts:// but mqtt_ca_file is not set", "give the CA certificate that signed the broker's");
+  } else if (!u->tls && !config.mqtt_ca_file.empty()) {
+    return bad_value("mqtt_ca_file is set but mqtt_url is not mqtts://", "use mqtts://HOST:PORT for TLS");
+  }
+  if (auto r = lab::check_host_name(config.host_name); !r) return r.error();
+  if (auto r = lab::check_topic_prefix(config.mqtt_topic_prefix); !r) return r.error();
+  for (const auto& d : config.mqtt_data) {
+    const auto at = d.rfind('@');
+    double hz = 0;
+    if (at == std::string::npos || at == 0 ||
+        std::from_chars(d.data() + at + 1, d.data() + d.size(), hz).ptr != d.data() + d.size() || !(hz > 0)) {
+      return bad_value(fmt::format("mqtt_data: \"{}\" is not ID@HZ", d), "e.g. mqtt_data = sim-1@10 (ten samples a second)");
+    }
+  }
+  if (!config.mqtt_credentials_file.empty()) {
+    auto text = read_file(config.mqtt_credentials_file, "MQTT credentials file");
+    if (!text) return text.error();
+    std::istringstream in(*text);
+    std::getline(in, config.mqtt_username);
+    std::getline(in, config.mqtt_password);
+    if (!config.mqtt_password.empty() && config.mqtt_password.back() == '\r') config.mqtt_password.pop_back();
+    if (!config.mqtt_username.empty() && config.mqtt_username.back() == '\r') config.mqtt_username.pop_back();
+    if (config.mqtt_username.empty()) {
+      return bad_value(fmt::format("the MQTT credentials file {} has no username on its first line", config.mqtt_credentials_file),
+                       "write the username on the first line and the password on the second");
+    }
+  }
+  return {};
 }
 
 }  // namespace
@@ -355,6 +422,7 @@ Result<std::vector<std::string>> finalise(Config& config) {
                                    "0660 limits it to the daemon's group",
                                    config.unix_socket_mode));
   }
+  if (auto r = finalise_mqtt(config); !r) return r.error();
   return warnings;
 }
 

@@ -45,6 +45,17 @@ struct Config {
   std::vector<std::string> simulate_profiles;  // their profiles, repeating; empty: a mix
   int simulate_control_port = -1;   // emulator control channel on 127.0.0.1 (0: any free port, -1: none)
   bool simulate_fast = false;       // emulated devices stream as fast as read (tests), not in real time
+  // The lab's MQTT broker (docs/lab.md); empty: no MQTT at all.
+  std::string mqtt_url;
+  std::string mqtt_ca_file;           // mqtts:// only: the CA certificate(s) that signed the broker's
+  std::string mqtt_credentials_file;  // username line, password line
+  std::string mqtt_username;          // filled from mqtt_credentials_file by finalise()
+  std::string mqtt_password;
+  std::string host_name;              // this host's topic level; empty: the machine's host name
+  std::string mqtt_topic_prefix = "shimmercal";
+  int mqtt_queue_messages = 1024;     // publishes libmosquitto has not written yet, beyond which we drop
+  int mqtt_keepalive_s = 10;
+  std::vector<std::string> mqtt_data;  // ID@HZ: live samples of device ID on PREFIX/HOST/data/ID
 };
 
 enum class Action { Run, Help, Version, PrintOpenRpc, PrintApiDoc, PrintConfigDoc, PrintManPage };

@@ -1,5 +1,7 @@
 #include "daemon/calibration/calibration_manager.hpp"
 
+#include "api/calibration_methods.hpp"
+
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
@@ -58,22 +60,7 @@ std::string range_label(const api::DeviceSnapshot& s, SensorKind sensor, uint8_t
   return spec ? chip->range_label(*spec) : fmt::format("code {}", code);
 }
 
-json app_to_json(const AppParameters& a) {
-  json j = {{"sensor", sensors::sensor_api_name(a.sensor)},
-            {"range_code", a.range_code},
-            {"full_scale", a.full_scale},
-            {"parameters", formats::parameters_to_json(a.parameters)},
-            {"units", formats::parameter_units_json(a.sensor, a.output_unit)},
-            {"origin", a.origin},
-            {"output_unit", a.output_unit},
-            {"set_at", a.set_at}};
-  if (!a.run.empty()) j["run"] = a.run;
-  if (a.history_id) j["history_id"] = *a.history_id;
-  if (!a.method.empty()) j["method"] = a.method;
-  if (!a.solved_at.empty()) j["solved_at"] = a.solved_at;
-  if (!a.quality.empty()) j["quality"] = formats::figures_to_json(a.quality);
-  return j;
-}
+json app_to_json(const AppParameters& a) { return api::app_parameters_json(a); }
 
 Result<AppParameters> app_from_json(const json& j) {
   AppParameters a;
