@@ -30,3 +30,11 @@ if(TARGET history_bench)
   target_link_libraries(history_bench PRIVATE shimmercal_storage)
   target_compile_definitions(history_bench PRIVATE SHIMMERCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+
+# lab_load: its own program: what the lab's MQTT link costs (publishing with and without live
+# data, RPC latency through a private Mosquitto); prints the figures of docs/performance.md.
+add_executable(lab_load lab_load.cpp)
+target_compile_definitions(lab_load PRIVATE
+  SHIMMERCAL_BINARY_DIR="${PROJECT_BINARY_DIR}" SHIMMERCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(lab_load PRIVATE shimmercal_test_rpc_client shimmercal_mqtt_client shimmercal_warnings)
+add_dependencies(lab_load shimmercald)

@@ -240,7 +240,7 @@ TEST_F(LabOverMqtt, TwoHostsListedAndCalibratedThroughRpcOnly) {
 }
 
 TEST_F(LabOverMqtt, BrokerRestartRepublishesAndAKilledHostGoesOfflineByItsWill) {
-  start_host("lab-a", {.devices = 2});
+  start_host("lab-a", {.devices = 2, .fast = true, .token = true, .extra = {}});
   start_host("lab-b", {});
   ASSERT_TRUE(wait_view([](const lab::LabView& v) { return online_with_devices(v, "lab-a", 2) && online_with_devices(v, "lab-b", 1); }, 20s));
 
@@ -284,7 +284,7 @@ TEST_F(LabOverMqtt, BrokerRestartRepublishesAndAKilledHostGoesOfflineByItsWill) 
 
 TEST_F(LabOverMqtt, RequestsWithoutTheTokenOrFromAForbiddenClientAreRefused) {
   start_host("lab-a", {});
-  start_host("lab-n", {.token = false});
+  start_host("lab-n", {.devices = 1, .fast = true, .token = false, .extra = {}});
   ASSERT_TRUE(wait_view([](const lab::LabView& v) { return online_with_devices(v, "lab-a", 1) && online_with_devices(v, "lab-n", 1); }, 20s));
   EXPECT_EQ(view().hosts().at("lab-n").status["rpc"], false);
 
@@ -372,6 +372,7 @@ TEST_F(LabOverMqtt, ABrokerThatStopsReadingSlowsNothing) {
   // at their full rate, and a small bound so that the stall shows within seconds.
   DaemonProcess& host = start_host("lab-a", {.devices = 2,
                                               .fast = false,
+                                              .token = true,
                                               .extra = {"--mqtt-data", "sim-1@512,sim-2@512", "--mqtt-queue-messages",
                                                         "64"}});
   ASSERT_TRUE(wait_view([](const lab::LabView& v) { return online_with_devices(v, "lab-a", 2); }, 20s));

@@ -120,10 +120,10 @@ class MosquittoProcess {
 
  private:
   bool write_files() {
-    const auto passwd = dir_ / "passwd";
+    const auto password_file = dir_ / "passwd";
     bool first = true;
     for (const auto& u : users_) {
-      const std::string cmd = find_program("mosquitto_passwd").string() + " -b " + (first ? "-c " : "") + passwd.string() +
+      const std::string cmd = find_program("mosquitto_passwd").string() + " -b " + (first ? "-c " : "") + password_file.string() +
                               " " + u.name + " " + u.password + " >/dev/null 2>&1";
       if (std::system(cmd.c_str()) != 0) return false;
       first = false;
@@ -135,8 +135,8 @@ class MosquittoProcess {
          << "log_dest stderr\n"
          << "log_type error\nlog_type warning\nlog_type notice\nlog_type information\n";
     // Run as ourselves: the files are in a private temporary directory.
-    if (const passwd* pw = ::getpwuid(::getuid())) conf << "user " << pw->pw_name << "\n";
-    if (!users_.empty()) conf << "password_file " << passwd.string() << "\n";
+    if (const struct passwd* pw = ::getpwuid(::getuid())) conf << "user " << pw->pw_name << "\n";
+    if (!users_.empty()) conf << "password_file " << password_file.string() << "\n";
     if (!acl_.empty()) {
       std::ofstream(dir_ / "acl") << acl_;
       conf << "acl_file " << (dir_ / "acl").string() << "\n";
