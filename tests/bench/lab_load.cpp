@@ -113,7 +113,8 @@ int main(int argc, char** argv) {
     }
     for (int i = 1; i <= devices; ++i) {
       const std::string id = "sim-" + std::to_string(i);
-      if (!call_ok(d, "device.connect", {{"device", id}}) || !call_ok(d, "device.startStreaming", {{"device", id}})) {
+      if (!call_ok(d, "device.connect", {{"device", id}}) || !call_ok(d, "device.configure", {{"device", id}, {"rate_hz", 512}}) ||
+          !call_ok(d, "device.startStreaming", {{"device", id}})) {
         std::fprintf(stderr, "lab_load: %s did not start streaming\n%s\n", id.c_str(), d.log().c_str());
         return 1;
       }

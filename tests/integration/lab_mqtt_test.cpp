@@ -377,8 +377,10 @@ TEST_F(LabOverMqtt, ABrokerThatStopsReadingSlowsNothing) {
                                                         "64"}});
   ASSERT_TRUE(wait_view([](const lab::LabView& v) { return online_with_devices(v, "lab-a", 2); }, 20s));
   for (const std::string d : {"sim-1", "sim-2"}) {
-    for (const std::string method : {"device.connect", "device.startStreaming"}) {
-      const HttpReply r = rpc_post(host.port(), json{{"jsonrpc", "2.0"}, {"id", 1}, {"method", method}, {"params", {{"device", d}}}},
+    for (const std::string method : {"device.connect", "device.configure", "device.startStreaming"}) {
+      json params = {{"device", d}};
+      if (method == "device.configure") params["rate_hz"] = 512;
+      const HttpReply r = rpc_post(host.port(), json{{"jsonrpc", "2.0"}, {"id", 1}, {"method", method}, {"params", params}},
                                    {{"Authorization", "Bearer " + kToken}});
       ASSERT_TRUE(r.json_body().contains("result")) << r.body;
     }
@@ -400,6 +402,8 @@ TEST_F(LabOverMqtt, ABrokerThatStopsReadingSlowsNothing) {
   const auto http_before = http_round_trips_ms(host.port(), 40);
   const uint64_t dropped_before = metric(metrics_of("lab-a"), R"(shimmercal_mqtt_dropped_total{reason="queueFull"})");
 
+  // The stream waited in the socket while the HTTP calls ran: read it away first.
+  watch_stream(ws, 1s, offset);
   broker_->pause();
   const LagStats during = watch_stream(ws, 5s, offset);
   const auto http_during = http_round_trips_ms(host.port(), 40);
