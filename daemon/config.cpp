@@ -279,6 +279,9 @@ Result<void> finalise_mqtt(Config& config) {
   } else if (!u->tls && !config.mqtt_ca_file.empty()) {
     return bad_value("mqtt_ca_file is set but mqtt_url is not mqtts://", "use mqtts://HOST:PORT for TLS");
   }
+  if (!config.mqtt_ca_file.empty()) {
+    if (auto ca = read_file(config.mqtt_ca_file, "MQTT CA file"); !ca) return ca.error();
+  }
   if (auto r = lab::check_host_name(config.host_name); !r) return r.error();
   if (auto r = lab::check_topic_prefix(config.mqtt_topic_prefix); !r) return r.error();
   for (const auto& d : config.mqtt_data) {

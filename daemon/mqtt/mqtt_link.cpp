@@ -279,6 +279,8 @@ struct Link::Impl : std::enable_shared_from_this<Impl> {
   // After every call into libmosquitto: write what it wants written, wait for what is next.
   void after_io() {
     if (callback_depth > 0 || !descriptor.is_open()) return;
+    // libmosquitto closes its socket itself on some failures (a keep-alive that expired).
+    if (mosquitto_socket(mosq) < 0) return give_up_connection("the connection closed");
     if (mosquitto_want_write(mosq) && !writing) {
       const int rc = mosquitto_loop_write(mosq, 1);
       if (rc != MOSQ_ERR_SUCCESS) return give_up_connection(lost_text(rc));

@@ -165,6 +165,66 @@ TEST(ConfigTest, AccessKeys) {
             std::string::npos);
 }
 
+TEST(ConfigTest, MqttKeys) {
+  auto cl = parse_command_line({"--mqtt-url", "mqtt://127.0.0.1:1883", "--host-name", "bench-3", "--mqtt-data",
+                                "sim-1@10, 00:06:66:AA:BB:CC@2.5", "--mqtt-queue-messages", "8"});
+  ASSERT_TRUE(cl.ok()) << cl.error().message;
+  Config c = cl->config;
+  ASSERT_TRUE(finalise(c).ok());
+  EXPECT_EQ(c.mqtt_topic_prefix, "shimmercal");
+  EXPECT_EQ(c.mqtt_data, (std::vector<std::string>{"sim-1@10", "00:06:66:AA:BB:CC@2.5"}));
+  EXPECT_EQ(c.mqtt_queue_messages, 8);
+
+  Config d;  // no host_name: the machine's, first label only
+  ASSERT_TRUE(finalise(d).ok());
+  EXPECT_FALSE(d.host_name.empty());
+  EXPECT_EQ(d.host_name.find('.'), std::string::npos);
+
+  const auto refused = [](Config bad, const std::string& words) {
+    auto r = finalise(bad);
+    ASSERT_FALSE(r.ok()) << words;
+    EXPECT_NE(r.error().message.find(words), std::string::npos) << r.error().message;
+  };
+  Config base;
+  base.mqtt_url = "mqtt://broker:1883";
+  base.host_name = "bench-3";
+  Config x = base;
+  x.mqtt_url = "tcp://broker";
+  refused(x, "not a broker address");
+  x = base;
+  x.mqtt_url = "mqtts://broker";
+  refused(x, "mqtt_ca_file is not set");
+  x = base;
+  x.mqtt_ca_file = "/nonexistent/ca.pem";
+  refused(x, "not mqtts://");
+  x = base;
+  x.host_name = "a/b";
+  refused(x, "host_name");
+  x = base;
+  x.mqtt_topic_prefix = "lab/#";
+  refused(x, "wildcard");
+  x = base;
+  x.mqtt_data = {"sim-1"};
+  refused(x, "ID@HZ");
+  x = base;
+  x.mqtt_data = {"sim-1@0"};
+  refused(x, "ID@HZ");
+
+  // The credentials file: username line, password line.
+  const auto path = std::filesystem::temp_directory_path() / "shimmercald-mqtt-credentials-test";
+  std::ofstream(path) << "daemon\r\nse cret\n";
+  Config f = base;
+  f.mqtt_credentials_file = path.string();
+  ASSERT_TRUE(finalise(f).ok());
+  EXPECT_EQ(f.mqtt_username, "daemon");
+  EXPECT_EQ(f.mqtt_password, "se cret");
+  std::ofstream(path) << "\n";
+  Config e = base;
+  e.mqtt_credentials_file = path.string();
+  refused(e, "no username");
+  std::filesystem::remove(path);
+}
+
 TEST(ConfigTest, ReferenceListsEveryKey) {
   const std::string doc = config_reference_markdown();
   for (const char* k : {"listen", "token_file", "allowed_hosts", "allowed_origins", "web_root", "state_dir", "max_batch",
