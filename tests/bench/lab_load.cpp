@@ -144,7 +144,7 @@ int main(int argc, char** argv) {
         return 1;
       }
       std::vector<double> mqtt_ms, http_ms;
-      (*client)->call("shimmercal", "load", "server.info", json::object(), kToken, std::chrono::seconds(5));  // warm
+      (void)(*client)->call("shimmercal", "load", "server.info", json::object(), kToken, std::chrono::seconds(5));  // warm-up
       for (int i = 0; i < calls; ++i) {
         auto t = std::chrono::steady_clock::now();
         auto r = (*client)->call("shimmercal", "load", "server.info", json::object(), kToken, std::chrono::seconds(5));
