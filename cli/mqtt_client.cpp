@@ -110,6 +110,7 @@ Result<std::unique_ptr<BrokerClient>> BrokerClient::connect(BrokerOptions option
   c->mosq_ = mosquitto_new(o.client_id.c_str(), true, c.get());
   if (!c->mosq_) return make_error("brokerUnreachable", "cannot create an MQTT client");
   mosquitto_int_option(c->mosq_, MOSQ_OPT_PROTOCOL_VERSION, MQTT_PROTOCOL_V5);
+  mosquitto_int_option(c->mosq_, MOSQ_OPT_TCP_NODELAY, 1);  // each request is one small write
   if (!o.username.empty())
     mosquitto_username_pw_set(c->mosq_, o.username.c_str(), o.password.empty() ? nullptr : o.password.c_str());
   if (o.url.tls && mosquitto_tls_set(c->mosq_, o.ca_file.c_str(), nullptr, nullptr, nullptr, nullptr) != MOSQ_ERR_SUCCESS)

@@ -101,7 +101,8 @@ int main(int argc, char** argv) {
   std::printf("%d devices at 512 Hz, %.0f s per run\n", devices, seconds);
   for (const Mode mode : {Mode{"no MQTT", false, false}, Mode{"MQTT, no data", true, false}, Mode{"MQTT + data 512 Hz", true, true}}) {
     std::vector<std::string> args = {"--simulate", std::to_string(devices), "--simulate-profiles", "shimmer3-ls016",
-                                     "--token-file", token_file, "--host-name", "load"};
+                                     "--token-file", token_file, "--host-name", "load", "--rate-limit-per-s", "100000",
+                                     "--rate-limit-burst", "100000"};
     if (mode.mqtt) {
       args.insert(args.end(), {"--mqtt-url", broker.url()});
       if (mode.data) args.insert(args.end(), {"--mqtt-data", data});

@@ -132,6 +132,9 @@ class MosquittoProcess {
     conf << "listener " << port_ << " 127.0.0.1\n"
          << "allow_anonymous true\n"
          << "persistence false\n"
+         // A lab broker wants it too (docs/lab.md): without it a response written right after
+         // a PUBACK waits for the requester's delayed ACK, about 40 ms a call.
+         << "set_tcp_nodelay true\n"
          << "log_dest stderr\n"
          << "log_type error\nlog_type warning\nlog_type notice\nlog_type information\n";
     // Run as ourselves: the files are in a private temporary directory.
