@@ -111,6 +111,13 @@ struct Link::Impl : std::enable_shared_from_this<Impl> {
       mosquitto_will_set_v5(mosq, options.will_topic.c_str(), int(options.will_payload.size()),
                             options.will_payload.data(), 1, true, nullptr);
     }
+    // libmosquitto's own words (OpenSSL's reason for a refused certificate among them); from
+    // the worker during a connect, else from the strand.
+    mosquitto_log_callback_set(mosq, [](mosquitto*, void* self, int level, const char* text) {
+      auto& l = *static_cast<Impl*>(self)->log;
+      if (level & (MOSQ_LOG_ERR | MOSQ_LOG_WARNING)) l.warn("libmosquitto: {}", text);
+      else l.debug("libmosquitto: {}", text);
+    });
     mosquitto_connect_v5_callback_set(mosq, [](mosquitto*, void* self, int rc, int, const mosquitto_property*) {
       auto* impl = static_cast<Impl*>(self);
       ++impl->callback_depth;
@@ -157,7 +164,10 @@ struct Link::Impl : std::enable_shared_from_this<Impl> {
     }
     if (rc != MOSQ_ERR_SUCCESS) {
       errno = err;
-      give_up_connection(fmt::format("connecting to {} failed: {}", options.url.to_string(), mosq_error(rc)));
+      const std::string what = rc == MOSQ_ERR_TLS ? std::string(" (is mqtt_ca_file the CA that signed the broker's "
+                                                                "certificate, and the URL's host in that certificate?)")
+                                                  : std::string();
+      give_up_connection(fmt::format("connecting to {} failed: {}{}", options.url.to_string(), mosq_error(rc), what));
       return;
     }
     const int fd = mosquitto_socket(mosq);

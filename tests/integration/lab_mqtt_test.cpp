@@ -7,6 +7,7 @@
 //   host offline and the listing shows its devices unreachable;
 // - refusals: no token, a wrong token (an error response), a client the ACL forbids to
 //   publish (no response), a host without a token (RPC off: no response);
+// - TLS: a broker verified by its CA; a host given another CA stays out;
 // - a broker that stops reading (SIGSTOP): streaming over WebSocket and the HTTP API keep
 //   their latency, and the drops are counted in /metrics.
 #include <gtest/gtest.h>
@@ -75,6 +76,10 @@ class LabOverMqtt : public ::testing::Test {
   void SetUp() override {
     if (!MosquittoProcess::available()) GTEST_SKIP() << "mosquitto is not installed (scripts/setup installs it)";
     broker_ = std::make_unique<MosquittoProcess>(std::vector<BrokerUser>{kDaemonUser, kLabUser}, kAcl);
+    if (std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()).find("Tls") != std::string::npos) {
+      if (find_program("openssl").empty()) GTEST_SKIP() << "openssl is not installed (scripts/setup installs it)";
+      ASSERT_TRUE(broker_->use_tls());
+    }
     ASSERT_TRUE(broker_->start()) << broker_->log();
     token_file_ = (broker_->dir() / "token").string();
     std::ofstream(token_file_) << kToken << "\n";
@@ -94,6 +99,7 @@ class LabOverMqtt : public ::testing::Test {
     bool fast = true;
     bool token = true;
     std::vector<std::string> extra;
+    std::string ca_file;  // mqtts: another CA than the broker's
   };
   DaemonProcess& start_host(const std::string& name, HostOptions o) {
     std::vector<std::string> args = {"--host-name", name, "--mqtt-url", broker_->url(), "--mqtt-credentials-file",
@@ -101,6 +107,10 @@ class LabOverMqtt : public ::testing::Test {
                                      "--simulate", std::to_string(o.devices), "--simulate-profiles",
                                      "shimmer3-ls016", "--rate-limit-per-s", "1000", "--rate-limit-burst", "1000"};
     if (o.fast) args.push_back("--simulate-fast");
+    if (broker_->url().starts_with("mqtts://")) {
+      args.push_back("--mqtt-ca-file");
+      args.push_back(o.ca_file.empty() ? broker_->ca_file() : o.ca_file);
+    }
     if (o.token) {
       args.push_back("--token-file");
       args.push_back(token_file_);
@@ -115,7 +125,8 @@ class LabOverMqtt : public ::testing::Test {
   }
 
   std::unique_ptr<cli::BrokerClient> client(const BrokerUser* user) {
-    auto o = cli::broker_options(broker_->url(), std::nullopt,
+    const bool tls = broker_->url().starts_with("mqtts://");
+    auto o = cli::broker_options(broker_->url(), tls ? std::optional<std::string>(broker_->ca_file()) : std::nullopt,
                                  user ? std::optional<std::string>(broker_->credentials_file(*user)) : std::nullopt);
     EXPECT_TRUE(o);
     auto c = cli::BrokerClient::connect(*o);
@@ -154,7 +165,8 @@ class LabOverMqtt : public ::testing::Test {
     return r.body;
   }
   std::string broker_args(const BrokerUser& user) {
-    return "--mqtt " + broker_->url() + " --credentials-file " + broker_->credentials_file(user);
+    return "--mqtt " + broker_->url() + " --credentials-file " + broker_->credentials_file(user) +
+           (broker_->url().starts_with("mqtts://") ? " --ca-file " + broker_->ca_file() : std::string());
   }
 
   std::unique_ptr<MosquittoProcess> broker_;
@@ -227,6 +239,11 @@ TEST_F(LabOverMqtt, TwoHostsListedAndCalibratedThroughRpcOnly) {
     ASSERT_TRUE(d["lease"].is_object()) << d.dump().substr(0, 600);
     EXPECT_EQ(d["lease"]["peer"].get<std::string>().rfind("mqtt:shimmercal/_reply/", 0), 0u) << d["lease"].dump();
   }
+  // A device removed through the broker: its retained topic is cleared.
+  const auto removed = lab->call("shimmercal", "lab-b", "devices.remove", {{"device", "sim-1"}}, kToken, 20s);
+  ASSERT_TRUE(removed && removed->contains("result")) << (removed ? removed->dump() : removed.error().message);
+  EXPECT_TRUE(wait_view([](const lab::LabView& seen) { return online_with_devices(seen, "lab-b", 0); }, 10s))
+      << view().to_json().dump().substr(0, 600);
   // The events topic carries the same events as the WebSocket: collect a few.
   auto watcher = client(&kLabUser);
   ASSERT_TRUE(watcher->subscribe("shimmercal/lab-a/events"));
@@ -240,7 +257,7 @@ TEST_F(LabOverMqtt, TwoHostsListedAndCalibratedThroughRpcOnly) {
 }
 
 TEST_F(LabOverMqtt, BrokerRestartRepublishesAndAKilledHostGoesOfflineByItsWill) {
-  start_host("lab-a", {.devices = 2, .fast = true, .token = true, .extra = {}});
+  start_host("lab-a", {.devices = 2, .fast = true, .token = true, .extra = {}, .ca_file = {}});
   start_host("lab-b", {});
   ASSERT_TRUE(wait_view([](const lab::LabView& v) { return online_with_devices(v, "lab-a", 2) && online_with_devices(v, "lab-b", 1); }, 20s));
 
@@ -284,7 +301,7 @@ TEST_F(LabOverMqtt, BrokerRestartRepublishesAndAKilledHostGoesOfflineByItsWill) 
 
 TEST_F(LabOverMqtt, RequestsWithoutTheTokenOrFromAForbiddenClientAreRefused) {
   start_host("lab-a", {});
-  start_host("lab-n", {.devices = 1, .fast = true, .token = false, .extra = {}});
+  start_host("lab-n", {.devices = 1, .fast = true, .token = false, .extra = {}, .ca_file = {}});
   ASSERT_TRUE(wait_view([](const lab::LabView& v) { return online_with_devices(v, "lab-a", 1) && online_with_devices(v, "lab-n", 1); }, 20s));
   EXPECT_EQ(view().hosts().at("lab-n").status["rpc"], false);
 
@@ -318,6 +335,28 @@ TEST_F(LabOverMqtt, RequestsWithoutTheTokenOrFromAForbiddenClientAreRefused) {
   const CliOutput cli = run_cli("lab call lab-a server.info --timeout-ms 5000 " + broker_args(kLabUser));
   EXPECT_EQ(cli.status, 1) << cli.out;
   EXPECT_NE(cli.out.find("unauthorized"), std::string::npos) << cli.out;
+}
+
+TEST_F(LabOverMqtt, TlsBrokerVerifiedByItsCa) {
+  start_host("lab-t", {.devices = 1, .fast = true, .token = true, .extra = {}, .ca_file = {}});
+  // A host that trusts another CA never gets in (and says why in its log).
+  MosquittoProcess other({}, {});
+  ASSERT_TRUE(other.use_tls());
+  start_host("lab-x", {.devices = 1, .fast = true, .token = true, .extra = {}, .ca_file = other.ca_file()});
+  ASSERT_TRUE(wait_view([](const lab::LabView& v) { return online_with_devices(v, "lab-t", 1); }, 20s));
+  auto lab = client(&kLabUser);
+  ASSERT_TRUE(lab);
+  for (int i = 0; i < 20; ++i) {  // enough to have TLS records hold more than one packet
+    const auto r = lab->call("shimmercal", "lab-t", "devices.list", json::object(), kToken, 10s);
+    ASSERT_TRUE(r && r->contains("result")) << (r ? r->dump() : r.error().message);
+  }
+  const CliOutput listing = run_cli("lab " + broker_args(kLabUser));
+  EXPECT_NE(listing.out.find("lab-t  online"), std::string::npos) << listing.out;
+  EXPECT_EQ(view().hosts().count("lab-x"), 0u);
+  const std::string log = hosts_["lab-x"]->log();
+  const auto at = log.find("warning [mqtt]");
+  ASSERT_NE(at, std::string::npos) << log;
+  std::printf("a host with another CA logs: %s\n", log.substr(at, log.find('\n', at) - at).c_str());
 }
 
 // Lag of each stream.data batch: arrival minus the device time of its newest sample, less the
@@ -374,7 +413,8 @@ TEST_F(LabOverMqtt, ABrokerThatStopsReadingSlowsNothing) {
                                               .fast = false,
                                               .token = true,
                                               .extra = {"--mqtt-data", "sim-1@512,sim-2@512", "--mqtt-queue-messages",
-                                                        "64"}});
+                                                        "64"},
+                                              .ca_file = {}});
   ASSERT_TRUE(wait_view([](const lab::LabView& v) { return online_with_devices(v, "lab-a", 2); }, 20s));
   for (const std::string d : {"sim-1", "sim-2"}) {
     for (const std::string method : {"device.connect", "device.configure", "device.startStreaming"}) {

@@ -59,6 +59,26 @@ class MosquittoProcess {
     std::filesystem::remove_all(dir_, ec);
   }
 
+  // TLS on the listener with a CA and a server certificate for 127.0.0.1 made by openssl here
+  // (call before start()); ca_file() is what clients verify the broker with.
+  bool use_tls() {
+    const std::string d = dir_.string();
+    std::ofstream(dir_ / "san.ext") << "subjectAltName=IP:127.0.0.1\n";
+    const std::string openssl = find_program("openssl").string();
+    if (openssl.empty()) return false;
+    const std::string q = " >/dev/null 2>&1";
+    for (const std::string& cmd :
+         {openssl + " req -x509 -newkey rsa:2048 -nodes -keyout " + d + "/ca.key -out " + d + "/ca.pem -days 2 -subj /CN=lab-test-ca" + q,
+          openssl + " req -newkey rsa:2048 -nodes -keyout " + d + "/server.key -out " + d + "/server.csr -subj /CN=127.0.0.1" + q,
+          openssl + " x509 -req -in " + d + "/server.csr -CA " + d + "/ca.pem -CAkey " + d + "/ca.key -CAcreateserial -out " +
+              d + "/server.pem -days 2 -extfile " + d + "/san.ext" + q}) {
+      if (std::system(cmd.c_str()) != 0) return false;
+    }
+    tls_ = true;
+    return true;
+  }
+  std::string ca_file() const { return (dir_ / "ca.pem").string(); }
+
   static bool available() { return !find_program("mosquitto").empty() && !find_program("mosquitto_passwd").empty(); }
 
   // Writes the files (once) and starts the broker; true once its port accepts connections.
@@ -107,7 +127,7 @@ class MosquittoProcess {
   void resume() const { ::kill(pid_, SIGCONT); }
 
   uint16_t port() const { return port_; }
-  std::string url() const { return "mqtt://127.0.0.1:" + std::to_string(port_); }
+  std::string url() const { return (tls_ ? "mqtts://127.0.0.1:" : "mqtt://127.0.0.1:") + std::to_string(port_); }
   std::string log() const { return read_text(dir_ / "mosquitto.log"); }
   // A credentials file for `user` (username line, password line), mode 0600.
   std::string credentials_file(const BrokerUser& user) const {
@@ -139,6 +159,10 @@ class MosquittoProcess {
          << "log_type error\nlog_type warning\nlog_type notice\nlog_type information\n";
     // Run as ourselves: the files are in a private temporary directory.
     if (const struct passwd* pw = ::getpwuid(::getuid())) conf << "user " << pw->pw_name << "\n";
+    if (tls_) {
+      conf << "cafile " << (dir_ / "ca.pem").string() << "\ncertfile " << (dir_ / "server.pem").string()
+           << "\nkeyfile " << (dir_ / "server.key").string() << "\n";
+    }
     if (!users_.empty()) conf << "password_file " << password_file.string() << "\n";
     if (!acl_.empty()) {
       std::ofstream(dir_ / "acl") << acl_;
@@ -161,6 +185,7 @@ class MosquittoProcess {
   std::filesystem::path dir_;
   std::vector<BrokerUser> users_;
   std::string acl_;
+  bool tls_ = false;
   uint16_t port_ = 0;
   pid_t pid_ = -1;
 };
