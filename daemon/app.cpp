@@ -20,6 +20,7 @@
 #include "api/device_methods.hpp"
 #include "api/history_methods.hpp"
 #include "api/jsonrpc.hpp"
+#include "api/lab_methods.hpp"
 #include "api/openrpc.hpp"
 #include "api/parameter_file_methods.hpp"
 #include "api/server_methods.hpp"
@@ -253,6 +254,7 @@ struct Daemon::Impl {
     api::register_parameter_file_methods(table, *device_manager, *calibration, parameter_folder.get(),
                                          blocking_runner());
     api::register_history_methods(table, history, blocking_runner());
+    api::register_lab_methods(table, lab_directory);
     if (config.test_source) {
       test = std::make_unique<TestSource>(*io, hub, streams);
       api::register_test_methods(table, *test);
@@ -607,6 +609,7 @@ struct Daemon::Impl {
     bridge.token_matches = [this](std::string_view token) { return status.token_matches(token); };
     bridge.rate_limit_per_s = config.rate_limit_per_s;
     bridge.rate_limit_burst = config.rate_limit_burst;
+    bridge.directory = &lab_directory;
     for (const auto& d : config.mqtt_data) {  // ID@HZ, checked by finalise()
       const auto at = d.rfind('@');
       bridge.data.push_back({d.substr(0, at), std::stod(d.substr(at + 1))});
@@ -645,6 +648,8 @@ struct Daemon::Impl {
   Status status;
   HistoryHandle history;
   std::optional<net::thread_pool> blocking_worker;  // disk writes and solves: history.*, calibration.solve, recordings
+  // Before the table: its lab.hosts handler and the bridge hold it.
+  mqtt::LabDirectory lab_directory;
   api::MethodTable table;
   std::unique_ptr<api::Dispatcher> dispatcher;
   std::unique_ptr<net::io_context> io;

@@ -135,6 +135,12 @@ struct LabBridge::Impl : std::enable_shared_from_this<Impl> {
     // device (removed while the daemon was away) is cleared.
     link.subscribe(options.topics.devices_filter(), true);
     if (options.rpc) link.subscribe(options.topics.rpc(), false);
+    if (options.directory) {
+      // Every host's retained state, ours included (no_local off), for lab.hosts.
+      options.directory->enable(options.topics.prefix);
+      link.subscribe(options.topics.prefix + "/+/status", false);
+      link.subscribe(options.topics.prefix + "/+/devices/+", false);
+    }
     else log->warn("MQTT RPC is off: no token is configured (set token_file); only the lab topics are published");
     net::post(strand, [self = shared_from_this()] {
       self->attach_data_streams();
@@ -255,6 +261,7 @@ struct LabBridge::Impl : std::enable_shared_from_this<Impl> {
   void on_message(const Message& m) {
     if (stopping) return;
     if (m.topic == options.topics.rpc()) return on_request(m);
+    if (options.directory) options.directory->add(m.topic, m.payload);
     const auto t = lab::parse_topic(options.topics.prefix, m.topic);
     if (t && t->kind == lab::ParsedTopic::Kind::Device && t->host == options.topics.host && m.retained &&
         !m.payload.empty() && !devices.get(t->device)) {

@@ -10,17 +10,21 @@
 //   subscriber, so it is what a WebSocket client receives.
 // - solutions/ID/SENSOR (retained): each solved calibration's application parameters.
 // - data/ID: optional, decimated, through the hub's stream topics like stream.subscribe.
+// - PREFIX/+/status and PREFIX/+/devices/+ of every host into a LabDirectory (lab.hosts).
 // - rpc: requests need a response topic and, as a `token` user property, the daemon's token;
 //   without a token configured the daemon does not subscribe to rpc at all.
 #include <chrono>
 #include <functional>
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "api/calibration_service.hpp"
 #include "api/device_service.hpp"
 #include "api/dispatcher.hpp"
+#include "api/lab_methods.hpp"
 #include "api/subscription_methods.hpp"
 #include "core/lab/lab_topics.hpp"
 #include "daemon/mqtt/mqtt_link.hpp"
@@ -32,6 +36,31 @@ class io_context;
 }
 
 namespace shimmercal::mqtt {
+
+// The lab listing lab.hosts answers with: the retained status and device topics of every host,
+// fed by the bridge on its strand, read by RPC handlers on any thread.
+class LabDirectory final : public api::LabService {
+ public:
+  void enable(std::string prefix) {
+    std::lock_guard lock(mutex_);
+    view_ = lab::LabView(std::move(prefix));
+    enabled_ = true;
+  }
+  bool add(std::string_view topic, std::string_view payload) {
+    std::lock_guard lock(mutex_);
+    return view_.add(topic, payload);
+  }
+  std::optional<nlohmann::json> hosts() const override {
+    std::lock_guard lock(mutex_);
+    if (!enabled_) return std::nullopt;
+    return view_.to_json();
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  bool enabled_ = false;
+  lab::LabView view_;
+};
 
 struct DataStream {
   std::string device;
@@ -53,6 +82,8 @@ struct BridgeOptions {
   // An RPC requester (one response topic) keeps its session, and with it its leases, while it
   // calls at least this often.
   std::chrono::milliseconds session_idle{60000};
+  // Null: the other hosts' topics are not subscribed to.
+  LabDirectory* directory = nullptr;
 };
 
 class LabBridge {

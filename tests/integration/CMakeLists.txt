@@ -104,5 +104,5 @@ gtest_discover_tests(package_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 LA
 # The lab through MQTT: two real shimmercald hosts, a private Mosquitto (config, password and ACL
 # files written by the test), `shimmercal lab` and its MQTT client library.
 shimmercal_integration_test(lab_mqtt_test SOURCES lab_mqtt_test.cpp
-  LIBS shimmercal_core shimmercal_mqtt_client shimmercal_test_rpc_client TIMEOUT 300)
+  LIBS shimmercal_core shimmercal_api shimmercal_mqtt_client shimmercal_test_rpc_client TIMEOUT 300)
 add_dependencies(lab_mqtt_test shimmercald shimmercal)

@@ -7,6 +7,7 @@
 //   host offline and the listing shows its devices unreachable;
 // - refusals: no token, a wrong token (an error response), a client the ACL forbids to
 //   publish (no response), a host without a token (RPC off: no response);
+// - lab.hosts: host A lists host B's devices from the broker; B killed: offline, unreachable;
 // - TLS: a broker verified by its CA; a host given another CA stays out;
 // - a broker that stops reading (SIGSTOP): streaming over WebSocket and the HTTP API keep
 //   their latency, and the drops are counted in /metrics.
@@ -20,6 +21,7 @@
 #include <memory>
 #include <thread>
 
+#include "api/schema.hpp"
 #include "calibration_script.hpp"
 #include "cli/mqtt_client.hpp"
 #include "control_client.hpp"
@@ -297,6 +299,71 @@ TEST_F(LabOverMqtt, BrokerRestartRepublishesAndAKilledHostGoesOfflineByItsWill) 
   EXPECT_EQ(hosts_["lab-a"]->wait_exit(15s), 0);
   ASSERT_TRUE(wait_view([](const lab::LabView& seen) { return !seen.hosts().at("lab-a").online(); }, 5s));
   EXPECT_EQ(view().hosts().at("lab-a").status["reason"], "stopped");
+}
+
+TEST_F(LabOverMqtt, LabHostsOnOneHostListsTheOtherAndItsDeath) {
+  start_host("lab-a", {});
+  start_host("lab-b", {.devices = 2, .fast = true, .token = true, .extra = {}, .ca_file = {}});
+  const auto hosts = [&]() -> json {
+    const HttpReply r = rpc_post(hosts_["lab-a"]->port(),
+                                 {{"jsonrpc", "2.0"}, {"id", 1}, {"method", "lab.hosts"}, {"params", json::object()}},
+                                 {{"Authorization", "Bearer " + kToken}});
+    const json j = json::parse(r.body, nullptr, false);
+    return j.is_object() ? j.value("result", json()) : json();
+  };
+  const auto host_of = [](const json& result, const std::string& name) -> json {
+    if (!result.is_object()) return json();
+    for (const auto& h : result["hosts"]) if (h["host"] == name) return h;
+    return json();
+  };
+  // The result schema of /openrpc.json, so the enabled form is checked as ResultSchemas checks
+  // the disabled one.
+  const json document = http_request(hosts_["lab-a"]->port(), http::verb::get, "/openrpc.json").json_body();
+  std::optional<api::Schema> schema;
+  for (const json& m : document["methods"])
+    if (m["name"] == "lab.hosts") schema = *api::Schema::from_json_schema(m["result"]["schema"]);
+  ASSERT_TRUE(schema) << "lab.hosts is not in /openrpc.json";
+  const auto matches = [&](const json& result) {
+    std::string path;
+    const auto v = schema->validate(result, "result", &path);
+    EXPECT_TRUE(v) << path << ": " << (v ? "" : v.error().message) << " in " << result.dump().substr(0, 1500);
+  };
+  const auto deadline = [](std::chrono::seconds s) { return std::chrono::steady_clock::now() + s; };
+  json b;
+  for (const auto until = deadline(20s); std::chrono::steady_clock::now() < until; std::this_thread::sleep_for(200ms)) {
+    const json r = hosts();
+    b = host_of(r, "lab-b");
+    if (b.is_object() && b["online"] == true && b["devices"].size() == 2 && host_of(r, "lab-a").is_object()) break;
+  }
+  ASSERT_TRUE(b.is_object()) << hosts().dump();
+  matches(hosts());
+  EXPECT_EQ(b["online"], true) << b.dump();
+  EXPECT_EQ(b["version"], host_of(hosts(), "lab-a")["version"]);
+  EXPECT_TRUE(b["dashboard_url"].get<std::string>().starts_with("http://")) << b.dump();
+  ASSERT_EQ(b["devices"].size(), 2u) << b.dump();
+  for (const auto& d : b["devices"]) {
+    EXPECT_EQ(d["reachable"], true);
+    EXPECT_NE(d["state"], "unreachable");
+    EXPECT_EQ(d["host"], "lab-b");
+    EXPECT_TRUE(d["calibration_progress"].is_object());
+  }
+
+  hosts_["lab-b"]->signal(SIGKILL);
+  for (const auto until = deadline(30s); std::chrono::steady_clock::now() < until; std::this_thread::sleep_for(200ms)) {
+    b = host_of(hosts(), "lab-b");
+    if (b.is_object() && b["online"] == false) break;
+  }
+  ASSERT_TRUE(b.is_object());
+  matches(hosts());
+  EXPECT_EQ(b["online"], false) << b.dump();
+  EXPECT_EQ(b["reason"], "connection lost") << b.dump();
+  ASSERT_EQ(b["devices"].size(), 2u) << b.dump();
+  for (const auto& d : b["devices"]) {
+    EXPECT_EQ(d["state"], "unreachable") << d.dump();
+    EXPECT_EQ(d["reachable"], false);
+    EXPECT_TRUE(d["last_state"].is_string());
+  }
+  EXPECT_EQ(host_of(hosts(), "lab-a")["online"], true);
 }
 
 TEST_F(LabOverMqtt, RequestsWithoutTheTokenOrFromAForbiddenClientAreRefused) {

@@ -190,6 +190,8 @@ TEST_F(ResultSchemas, EveryMethodsResultMatchesItsSchema) {
   ok("history.get", {{"id", id}, {"samples", true}});
   ok("history.export", {{"id", id}});
   ok("history.resolve", {{"id", id}});
+  // No mqtt_url here: the disabled form (LabOverMqtt checks the enabled one against it too).
+  EXPECT_EQ(ok("lab.hosts", json::object()), json({{"enabled", false}, {"hosts", json::array()}}));
 
   ok("events.unsubscribe", {{"subscription", events.value("subscription", "")}});
   ok("device.stopStreaming", device);

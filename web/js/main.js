@@ -5,6 +5,7 @@ import { parseRoute } from './router.js';
 import * as app from './app.js';
 import { text } from './dom.js';
 import * as lab from './views/lab.js';
+import * as hosts from './views/hosts.js';
 import * as device from './views/device.js';
 import * as data from './views/data.js';
 import * as history from './views/history.js';
@@ -12,7 +13,7 @@ import * as batch from './views/batch.js';
 
 // Every view is loaded with the page: a module fetched later would fail for good if the daemon
 // were away at that moment (a failed module fetch is not retried), and they are small.
-const views = { lab, device, data, history, batch };
+const views = { lab, device, data, history, batch, hosts };
 
 const root = document.getElementById('view');
 let current = null; // {name, device, sensor, instance}

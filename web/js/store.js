@@ -16,6 +16,8 @@ export const state = {
   route: { view: 'lab', device: null, sensor: null },
   selection: new Set(), // device ids selected on the Lab view for a batch
   clientId: null,
+  labHosts: null, // lab.hosts, polled by the Hosts view
+  labError: null,
 };
 
 let scheduled = false;
