@@ -83,3 +83,18 @@ test('the Hosts view shows every host of the lab and follows one going offline',
   assert.deepEqual(page.errors, []);
   await page.context().close();
 });
+
+test('without mqtt_url the Hosts view says how to join a lab', async () => {
+  const alone = await new Daemon({ devices: 1 }).start();
+  const own = await launchBrowser();
+  try {
+    assert.deepEqual(await alone.rpc('lab.hosts'), { enabled: false, hosts: [] });
+    const page = await openPage(own, `${alone.url}#/hosts`);
+    await page.getByText('set mqtt_url').waitFor();
+    assert.equal(await page.locator('article.host-card').count(), 0);
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await own.close();
+    await alone.dispose();
+  }
+});
