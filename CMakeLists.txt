@@ -38,6 +38,14 @@ target_compile_options(shimmercal_warnings INTERFACE -Wall -Wextra -Wpedantic -W
 if(SHIMMERCAL_WERROR)
   target_compile_options(shimmercal_warnings INTERFACE -Werror)
 endif()
+# The fuzz build instruments every library (coverage for libFuzzer, ASan, UBSan) so the fuzzer
+# sees and checks the code under test, not only the target's own file; tests/fuzz links the
+# fuzzer runtime into each target.
+if(SHIMMERCAL_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+    -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 if(SHIMMERCAL_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
@@ -77,6 +85,12 @@ add_subdirectory(cli)
 # The service around the programs: systemd units, sysusers.d, udev, the config file, docs.
 add_subdirectory(systemd)
 include(cmake/Packaging.cmake)
+
+# The libFuzzer targets (tests/fuzz, docs/reliability.md); independent of the test suites so
+# that scripts/fuzz can build them alone with clang.
+if(SHIMMERCAL_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
 
 if(SHIMMERCAL_TESTS)
   enable_testing()

@@ -46,10 +46,6 @@ endif()
 add_subdirectory(integration)
 add_subdirectory(web)
 
-if(SHIMMERCAL_FUZZ)
-  add_subdirectory(fuzz)
-endif()
-
 # docs/examples run as written against the real shimmercald with an emulated device, so the
 # documentation cannot drift from the product (tests/examples/run_example.py).
 add_subdirectory(examples)

@@ -1,5 +1,6 @@
-// libFuzzer target for StreamParser. The first input bytes pick the device, CRC mode and
-// command in flight; the rest is the byte stream. Oracles: no crash or sanitizer report, the
+// libFuzzer target for StreamParser. The first input byte picks the device (bits 6-7: one of
+// the emulator's profiles), the CRC mode, timestamp width, buffer size and the command in
+// flight; the rest is the byte stream (seeds: the emulator's replies, make_fuzz_corpus.cpp). Oracles: no crash or sanitizer report, the
 // same events whether the stream arrives whole or one byte at a time, and every byte is
 // accounted for (consumed by a unit, reported as garbage, or still pending).
 #include <cstdint>
@@ -9,6 +10,7 @@
 
 #include "core/protocol/commands.hpp"
 #include "core/protocol/stream_parser.hpp"
+#include "tests/fuzz/emulated_devices.hpp"
 
 namespace {
 
@@ -35,10 +37,23 @@ StreamParser make(uint8_t selector, const DeviceDescription& d, const CommandEnc
   switch ((selector >> 4) % 4) {
     case 0: break;
     case 1: p.expect(enc.inquiry()); break;
-    case 2: p.expect(*enc.get_status()); break;
-    case 3: p.expect(*enc.get_calib_dump(0, 128)); break;
+    case 2:  // LogAndStream only: other firmware has nothing to expect
+      if (auto c = enc.get_status()) p.expect(*c);
+      break;
+    case 3:
+      if (auto c = enc.get_calib_dump(0, 128)) p.expect(*c);
+      break;
   }
   return p;
+}
+
+const std::vector<DeviceDescription>& devices() {
+  static const std::vector<DeviceDescription> all = [] {
+    std::vector<DeviceDescription> d;
+    for (const auto& e : fuzz::emulated_devices()) d.push_back(e.description);
+    return d;
+  }();
+  return all;
 }
 
 }  // namespace
@@ -47,8 +62,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
   if (size < 1) return 0;
   const uint8_t selector = data[0];
   const std::span<const uint8_t> stream(data + 1, size - 1);
-  const auto d = DeviceDescription::identify(sensors::Hardware::Shimmer3, FirmwareVersion{3, 1, 1, 2},
-                                             sensors::DaughterCard{31, 4, 0});
+  const DeviceDescription& d = devices()[selector >> 6];
   const CommandEncoder enc(d);
 
   StreamParser whole = make(selector, d, enc);
