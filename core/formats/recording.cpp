@@ -247,6 +247,9 @@ Result<CalibrationRun> read_recording(std::string_view text) {
       obj = json::parse(line);
     } catch (const json::parse_error& e) {
       return bad(line_no, fmt::format("not valid JSON (column {})", e.byte));
+    } catch (const json::out_of_range&) {
+      // A number beyond double's range ("1E400"); found by tests/fuzz/recording_fuzz.
+      return bad(line_no, "a number is out of range");
     }
     if (!obj.is_object()) return bad(line_no, "every line must be a JSON object");
 

@@ -133,7 +133,19 @@ bool StreamParser::process(EventSink& sink, bool final) {
 StreamParser::Decision StreamParser::try_unit(std::size_t at, bool final) {
   const uint8_t b = buffer_[at];
   if (b == op::kDataPacket) {
-    if (has_layout_) return try_data(at, final);
+    if (has_layout_) {
+      // try_data's rhythm bookkeeping belongs to a decision: a unit that needs more bytes is
+      // tried again when they arrive and must not count once per try, or the events would
+      // depend on how the link cut the stream (found by tests/fuzz/stream_parser_fuzz).
+      const bool loose_timing_before = loose_timing_;
+      const uint32_t rhythm_streak_before = rhythm_streak_;
+      const Decision d = try_data(at, final);
+      if (d.verdict == Verdict::NeedMore) {
+        loose_timing_ = loose_timing_before;
+        rhythm_streak_ = rhythm_streak_before;
+      }
+      return d;
+    }
     return {Verdict::Reject};
   }
   if (b == op::kAck) return try_ack_prefixed(at, final);
