@@ -42,8 +42,10 @@ endif()
 # sees and checks the code under test, not only the target's own file; tests/fuzz links the
 # fuzzer runtime into each target.
 if(SHIMMERCAL_FUZZ)
-  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
-    -fno-omit-frame-pointer)
+  # -fno-sanitize=function: clang 14's function-signature check cannot place its prologue data
+  # in the split parts of a coroutine ("Cannot represent a difference across sections").
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize=function
+    -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
 if(SHIMMERCAL_SANITIZE)

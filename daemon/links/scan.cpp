@@ -119,7 +119,7 @@ void list_rfcomm_ttys(const ScanOptions& options, ScanResult& result) {
   }
   for (auto& [number, c] : found) {
     // A connected rfcomm tty is also listed by libserialport: keep one entry, as rfcomm.
-    std::erase_if(result.ports, [&](const ScanCandidate& p) { return p.uri == c.uri; });
+    std::erase_if(result.ports, [&uri = c.uri](const ScanCandidate& p) { return p.uri == uri; });
     result.ports.push_back(std::move(c));
   }
 }

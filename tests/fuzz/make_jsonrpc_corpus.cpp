@@ -38,7 +38,8 @@ json example_of(const json& schema, const std::string& name) {
   if (schema.contains("type") && schema["type"].is_array()) type = schema["type"].front();
   if (type == "object") {
     json o = json::object();
-    for (const auto& [field, sub] : schema.value("properties", json::object()).items()) o[field] = example_of(sub, field);
+    const json properties = schema.value("properties", json::object());  // items() must not outlive it
+    for (const auto& [field, sub] : properties.items()) o[field] = example_of(sub, field);
     return o;
   }
   if (type == "array") return json::array({example_of(schema.value("items", json::object()), name)});

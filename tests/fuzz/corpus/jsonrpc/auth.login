@@ -1,0 +1,1 @@
+{"id":1,"jsonrpc":"2.0","method":"auth.login","params":{"token":"token"}}
