@@ -361,6 +361,50 @@ TEST(CalibrationService, AMagnetometerCalibratedFirstMeasuresTheVerticalTurn) {
   EXPECT_LE(z_scale_pct, 0.1);
 }
 
+// The magnetometer calibration stored on the device is used when the application has none:
+// calibrated and written to the device here, then a second calibration service with an empty
+// state directory (a daemon started afresh on the same device) solves the gyroscope run.
+TEST(CalibrationService, AMagnetometerCalibrationStoredOnTheDeviceMeasuresTheVerticalTurn) {
+  Harness h({"shimmer3-ls016"});
+  ASSERT_TRUE(h.sim.ready);
+  ASSERT_TRUE(h.connected.at(0));
+  auto c = std::make_shared<TestClient>(1);
+  const CalibrationScript script = h.script(c, 0);
+  script.ok("calibration.start", {{"sensor", "wrAccel"}});
+  script.accel_faces("wrAccel");
+  script.ok("calibration.start", {{"sensor", "mag"}});
+  script.mag_rotation();
+  ASSERT_TRUE(script.call("calibration.solve", {{"sensor", "mag"}, {"method", "best"}}).contains("result"));
+  const json w = h.ok(c, "params.writeToDevice", {{"device", h.ids[0]}, {"sensors", {"mag"}}});
+  ASSERT_EQ(w["written"].size(), 1u) << w.dump();
+
+  shimmercal::calibrations::CalibrationOptions fresh_options;
+  fresh_options.state_dir = (h.sim.dir / "fresh-state").string();
+  auto fresh = std::make_unique<shimmercal::calibrations::CalibrationManager>(
+      h.io.get_executor(), *h.manager, fresh_options, [](std::string_view, json) {}, &h.history);
+  api::MethodTable table;
+  api::register_calibration_methods(table, *fresh);
+  api::Dispatcher dispatcher(table, api::Limits{});
+  auto call = [&](const std::string& method, const json& params) -> json {
+    const json request = {{"jsonrpc", "2.0"}, {"id", 1}, {"method", method}, {"params", params}};
+    auto p = std::make_shared<std::promise<std::string>>();
+    dispatcher.handle(request.dump(), c, [p](api::Reply r) { p->set_value(r.text); });
+    auto f = p->get_future();
+    if (f.wait_for(60s) != std::future_status::ready) return {{"error", {{"data", {{"code", "testTimeout"}}}}}};
+    return json::parse(f.get());
+  };
+  const CalibrationScript afresh(call, [&h](const std::string& line) { return h.sim.control(line); }, h.ids[0], 0);
+  afresh.ok("calibration.start", {{"sensor", "gyro"}});
+  afresh.gyro_steps({362, 358, 362});
+  const json r = afresh.call("calibration.solve", {{"sensor", "gyro"}, {"method", "best"}});
+  fresh->shutdown();
+  ASSERT_TRUE(r.contains("result")) << r.dump().substr(0, 600);
+  std::map<std::string, double> figures;
+  for (const auto& q : r["result"]["solution"]["quality"]) figures[q["name"].get<std::string>()] = q["value"].get<double>();
+  EXPECT_EQ(figures["closure_source_rotate-z"], 2.0);
+  EXPECT_EQ(figures["mag_through_calibration_rotate-z"], 1.0) << "the device's magnetometer calibration was not used";
+}
+
 // The same for a Shimmer2r (one accelerometer, 12-bit ADC).
 TEST(CalibrationService, Shimmer2rEverySensorMatchesTheTruth) {
   Harness h({"shimmer2r-bts12"});
