@@ -44,6 +44,7 @@ if(SHIMMERCAL_BENCHMARKS)
 endif()
 
 add_subdirectory(integration)
+add_subdirectory(soak)
 add_subdirectory(web)
 
 # docs/examples run as written against the real shimmercald with an emulated device, so the

@@ -70,7 +70,7 @@ json ok(int device) { return json{{"ok", true}, {"device", device}}; }
 std::string control_help() {
   return "list | face D x+|x-|y+|y-|z+|z- [placement_deg] [move_s] | turn D [-]x|y|z ANGLE_DEG SECONDS | "
          "tumble D SECONDS [RATE_DPS] | pose D ROLL PITCH YAW | pose D QW QX QY QZ | hold D SECONDS | "
-         "fault D drop|stall S|lose P|corrupt P|lose-at N|corrupt-at N|omit-ack|delay-ack MS|nack|status|"
+         "fault D drop|stall S|mute S|lose P|corrupt P|lose-at N|corrupt-at N|omit-ack|delay-ack MS|nack|status|"
          "bad-write|clear | dock D on|off | truth D | wait-idle D | quit";
 }
 
@@ -207,8 +207,9 @@ Result<ControlCommand> parse_control_line(std::string_view line) {
     case Kind::Fault: {
       if (w.size() < 3) return make_error("badArguments", "'fault' needs a device and a fault", control_help());
       c.fault = std::string(w[2]);
-      const bool takes_value = c.fault == "stall" || c.fault == "lose" || c.fault == "corrupt" ||
-                               c.fault == "lose-at" || c.fault == "corrupt-at" || c.fault == "delay-ack";
+      const bool takes_value = c.fault == "stall" || c.fault == "mute" || c.fault == "lose" ||
+                               c.fault == "corrupt" || c.fault == "lose-at" || c.fault == "corrupt-at" ||
+                               c.fault == "delay-ack";
       const bool plain = c.fault == "drop" || c.fault == "omit-ack" || c.fault == "nack" || c.fault == "status" ||
                          c.fault == "bad-write" || c.fault == "clear";
       if (!takes_value && !plain) return make_error("badArgument", fmt::format("no fault '{}'", c.fault), control_help());
@@ -257,6 +258,7 @@ json apply_control(const ControlCommand& c, ShimmerDevice& d, Rng& rng) {
       reply["fault"] = c.fault;
       if (c.fault == "drop") d.drop_link();
       else if (c.fault == "stall") d.stall(c.value);
+      else if (c.fault == "mute") d.mute(c.value);
       else if (c.fault == "lose") f.lose_probability = c.value;
       else if (c.fault == "corrupt") f.corrupt_probability = c.value;
       else if (c.fault == "lose-at") f.lose_at_byte = d.output_position() + uint64_t(c.value);
@@ -265,7 +267,10 @@ json apply_control(const ControlCommand& c, ShimmerDevice& d, Rng& rng) {
       else if (c.fault == "delay-ack") f.ack_delay_s = c.value / 1000.0;
       else if (c.fault == "nack") f.nack_next_command = true;
       else if (c.fault == "bad-write") f.corrupt_next_calibration_write = true;
-      else if (c.fault == "clear") f = FaultPlan{};
+      else if (c.fault == "clear") {
+        f = FaultPlan{};
+        d.mute(0);
+      }
       else if (c.fault == "status") {
         if (auto r = d.send_unsolicited_status(); !r) return error_json(r.error());
       }

@@ -94,7 +94,7 @@ bool ShimmerDevice::take_link_drop_request() { return std::exchange(drop_request
 // Commands
 
 void ShimmerDevice::receive(std::span<const uint8_t> from_host) {
-  if (!link_up_) return;
+  if (!link_up_ || muted()) return;
   for (uint8_t b : from_host) {
     if (!pending_op_) {
       const auto spec = arg_spec(b);
@@ -195,9 +195,15 @@ std::size_t ShimmerDevice::queued_output_bytes() const {
 
 void ShimmerDevice::stall(double seconds) { stall_until_s_ = std::max(stall_until_s_, time_s() + seconds); }
 
+void ShimmerDevice::mute(double seconds) { mute_until_s_ = seconds > 0 ? time_s() + seconds : -1; }
+
 std::vector<uint8_t> ShimmerDevice::take_output() {
   std::vector<uint8_t> out;
   const double now = time_s();
+  if (muted()) {
+    tx_.clear();  // lost on the way, not held back
+    return out;
+  }
   if (!link_up_ || now < stall_until_s_) return out;
   bool replies_blocked = false;
   std::deque<TxUnit> kept;

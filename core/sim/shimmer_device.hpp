@@ -61,6 +61,11 @@ class ShimmerDevice {
   const FaultPlan& faults() const { return faults_; }
   void set_faults(const FaultPlan& plan) { faults_ = plan; }
   void stall(double seconds);          // send nothing for `seconds`, then everything held back
+  // A device that stops answering (out of radio range, hung firmware) for `seconds` (0 ends
+  // it): what arrives is ignored and what it produces is lost, nothing is held back. Unlike
+  // a stall it outlasts link drops, so a host that reconnects meets the same silence.
+  void mute(double seconds);
+  bool muted() const { return time_s() < mute_until_s_; }
   void drop_link();                    // link_dropped() and ask the host to close the transport
   bool take_link_drop_request();       // true once after drop_link()
   Result<void> send_unsolicited_status();  // LogAndStream only
@@ -193,6 +198,7 @@ class ShimmerDevice {
   // Output.
   std::deque<TxUnit> tx_;
   double stall_until_s_ = -1;
+  double mute_until_s_ = -1;
   double last_reply_release_s_ = 0;
   uint64_t output_position_ = 0;
   FaultPlan faults_;

@@ -33,6 +33,7 @@
 #include <thread>
 
 #include "../integration/daemon_process.hpp"
+#include "../integration/process_figures.hpp"
 #include "../integration/rpc_client.hpp"
 #include "../integration/sim_process.hpp"
 
@@ -67,15 +68,6 @@ bool parse(int argc, char** argv, Options& o) {
   return o.devices >= 1 && o.devices <= 64 && o.subscribers >= 1 && o.seconds > 0;
 }
 
-// The CPU time of a process in seconds: the kernel's precise run time of all its threads,
-// living and exited (its CLOCK_PROCESS_CPUTIME_ID, read from outside).
-double cpu_seconds(pid_t pid) {
-  clockid_t clock{};
-  timespec ts{};
-  if (::clock_getcpuclockid(pid, &clock) != 0 || ::clock_gettime(clock, &ts) != 0) return 0;
-  return double(ts.tv_sec) + double(ts.tv_nsec) / 1e9;
-}
-
 // The same two other ways, to check the figure: utime + stime of /proc/<pid>/stat (tick
 // samples the kernel scales to the precise total), and the run time of each living thread
 // (/proc/<pid>/task/<tid>/schedstat, nanoseconds), by thread id.
@@ -103,14 +95,6 @@ std::map<std::string, double> thread_cpu_seconds(pid_t pid) {
     if (in >> ns) out[e.path().filename().string()] = ns / 1e9;
   }
   return out;
-}
-
-long rss_kib(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
-  return 0;
 }
 
 int64_t steady_ns() {

@@ -9,6 +9,7 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <array>
 #include <cctype>
 #include <optional>
 
@@ -206,6 +207,31 @@ json WsClient::wait_response(const json& id, std::chrono::milliseconds timeout) 
     else others.push_back(std::move(j));
   }
   return nullptr;
+}
+
+WsClient::RawDrain WsClient::drain_raw(std::chrono::milliseconds max) {
+  RawDrain d;
+  auto& stream = impl_->lowest();
+  std::array<char, 65536> buf{};
+  const auto deadline = std::chrono::steady_clock::now() + max;
+  while (std::chrono::steady_clock::now() < deadline) {
+    std::size_t got = 0;
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const error_code ec = run_for(impl_->ioc, stream, [&](auto done) {
+      stream.async_read_some(net::buffer(buf), [done, &got](error_code e, std::size_t n) {
+        got = n;
+        done(e);
+      });
+    }, std::max(left, 1ms));
+    d.bytes += got;
+    if (ec == net::error::timed_out) break;
+    if (ec) {
+      d.closed = true;
+      d.ec = ec;
+      break;
+    }
+  }
+  return d;
 }
 
 void WsClient::close() {

@@ -126,6 +126,16 @@ class WsClient {
 
   void close();
 
+  // For a client that stopped reading: takes what the server sent as raw bytes, below the
+  // WebSocket layer (unusable afterwards), until the server ends the connection (closed) or
+  // `max` has passed with the connection still open. Pongs are not answered meanwhile.
+  struct RawDrain {
+    std::size_t bytes = 0;
+    bool closed = false;
+    error_code ec;  // how it ended, when closed
+  };
+  RawDrain drain_raw(std::chrono::milliseconds max = 5s);
+
   std::vector<json> notifications;
   std::vector<json> others;  // responses to other ids, parse results of batches
   Frame last_frame;

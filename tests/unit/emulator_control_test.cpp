@@ -41,13 +41,14 @@ TEST(EmulatorControl, ParsesEveryCommand) {
   EXPECT_LT((q.attitude * Vec3::UnitZ() + Vec3::UnitZ()).norm(), 1e-12);
   EXPECT_DOUBLE_EQ(parse_ok("fault 0 delay-ack 300").value, 300);
   EXPECT_EQ(parse_ok("fault 0 bad-write").fault, "bad-write");
+  EXPECT_DOUBLE_EQ(parse_ok("fault 0 mute 12").value, 12);
   EXPECT_TRUE(parse_ok("dock 0 on").on);
   EXPECT_EQ(parse_ok("wait-idle 3").device, 3);
 }
 
 TEST(EmulatorControl, RefusesBadLinesWithAReason) {
   for (auto line : {"", "fly 0", "face", "face x x+", "face 0 w+", "turn 0 q 360 4", "turn 0 x 360 0", "turn 0 x 1e999 4",
-                    "fault 0 lose 2", "fault 0 melt", "fault 0 drop now", "fault 0 stall", "pose 0 0 0 0 0",
+                    "fault 0 lose 2", "fault 0 melt", "fault 0 drop now", "fault 0 stall", "fault 0 mute", "pose 0 0 0 0 0",
                     "hold 0 -1", "dock 0 maybe", "list 1"}) {
     auto c = parse_control_line(line);
     EXPECT_FALSE(c.ok()) << line;
@@ -87,7 +88,10 @@ TEST(EmulatorControl, FaultCommandsSetTheFaultPlan) {
   apply_control(parse_ok("fault 0 lose 0.5"), h.dev, rng);
   apply_control(parse_ok("fault 0 nack"), h.dev, rng);
   EXPECT_TRUE(h.dev.faults().nack_next_command);
+  apply_control(parse_ok("fault 0 mute 3"), h.dev, rng);
+  EXPECT_TRUE(h.dev.muted());
   apply_control(parse_ok("fault 0 clear"), h.dev, rng);
+  EXPECT_FALSE(h.dev.muted());
   EXPECT_EQ(h.dev.faults().lose_probability, 0.0);
   EXPECT_FALSE(h.dev.faults().nack_next_command);
   auto status = apply_control(parse_ok("fault 0 status"), h.dev, rng);

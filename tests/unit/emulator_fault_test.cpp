@@ -106,6 +106,40 @@ TEST(EmulatorFault, StallHoldsOutputThenReleasesIt) {
   EXPECT_NE(std::search(burst.begin(), burst.end(), r.begin(), r.end()), burst.end());
 }
 
+TEST(EmulatorFault, MuteAnswersNothingLosesWhatItProducesAndOutlastsADrop) {
+  Harness h(profile("shimmer3-ls016"));
+  ASSERT_EQ(h.send("07"), hex("FF"));
+  h.run(0.2);
+  h.dev.mute(2.0);
+  EXPECT_TRUE(h.dev.muted());
+  EXPECT_EQ(h.send("03"), Bytes{});
+  EXPECT_TRUE(h.run(0.5).empty());
+  // The host reconnects: the device is still silent, and the command sent meanwhile was never
+  // executed (a stall would have answered it afterwards).
+  h.dev.link_dropped();
+  h.dev.link_connected();
+  EXPECT_TRUE(h.dev.muted());
+  EXPECT_EQ(h.send("03"), Bytes{});
+  EXPECT_TRUE(h.run(1.6).empty());
+  EXPECT_FALSE(h.dev.muted());
+  // Nothing was held back: the first reply after it is that of a new command.
+  EXPECT_EQ(h.send("03"), hex("FF 04 80 02"));
+  EXPECT_TRUE(h.run(0.5).empty());  // the drop stopped streaming, as on a real disconnect
+}
+
+TEST(EmulatorFault, MuteWhileStreamingLeavesAGapAndZeroEndsIt) {
+  Harness h(profile("shimmer3-ls016"));
+  ASSERT_EQ(h.send("07"), hex("FF"));
+  h.run(0.2);
+  h.dev.mute(5.0);
+  EXPECT_TRUE(h.run(1.0).empty());
+  h.dev.mute(0);
+  EXPECT_FALSE(h.dev.muted());
+  const Bytes after = h.run(0.5);
+  EXPECT_GT(after.size(), 20u * 24u);  // streaming again at 51.2 Hz, 24-byte packets
+  EXPECT_LT(after.size(), 30u * 24u);  // only new packets: the muted second was lost
+}
+
 TEST(EmulatorFault, BadCalibrationWriteIsSeenOnReadBack) {
   for (auto name : {"shimmer3-ls016", "shimmer3-bts07", "shimmer2r-bts12"}) {
     Harness h(profile(name));
