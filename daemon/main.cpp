@@ -1,5 +1,6 @@
 // shimmercald: the shimmercal calibration daemon.
 #include <fmt/format.h>
+#include <malloc.h>
 
 #include <string>
 #include <vector>
@@ -39,6 +40,15 @@ int main(int argc, char** argv) {
     }
     case daemon::Action::Run: break;
   }
+#ifdef __GLIBC__
+  // Large buffers (a run's recording text, the solvers' matrices: megabytes, a few per solve)
+  // are mapped and given back to the system when freed. Left to itself glibc raises its mmap
+  // threshold to the largest such buffer freed, after which they come from the heap and its
+  // high-water mark stays: over 10 minutes of calibrations the soak measured the RSS climbing
+  // from 33 to 40 MiB that way, and flat at 25.5 MiB with the threshold fixed
+  // (docs/reliability.md, "Soak").
+  mallopt(M_MMAP_THRESHOLD, 128 * 1024);
+#endif
   if (auto r = daemon::setup_logging(cl->config.log_level, cl->config.log_target); !r) {
     fmt::print(stderr, "shimmercald: {}\n", r.error().message);
     return 2;

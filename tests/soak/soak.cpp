@@ -902,6 +902,9 @@ int main(int argc, char** argv) {
     std::printf("  warm-up: %zu calibrations (one of each sensor) in %.0f s\n", warm.size(), since_s(warm_start));
   }
   const auto counters_at_start = packets_and_losses();
+  // The descriptors with everything connected and nothing faulted yet: the end is compared
+  // with this (the end's connections are these, less those the daemon closed meanwhile).
+  const int fds_base = open_fds(daemon.pid());
   s.t0 = Clock::now();
   const double daemon_cpu0 = cpu_seconds(daemon.pid()), soak_cpu0 = cpu_seconds(::getpid());
 
@@ -1112,9 +1115,9 @@ int main(int argc, char** argv) {
   std::printf("  CPU over the soak (share of one core): daemon %.0f %%, this program %.0f %%; load average %s\n",
               daemon_cpu_pct, soak_cpu_pct, load_average().c_str());
   std::printf("  daemon RSS (medians over %.0f s) %.1f MiB after warm-up, %.1f MiB at the end; %.1f MiB once idle, "
-              "max %.1f; fds %d after warm-up, %d once idle (max %d)\n",
+              "max %.1f; fds %d before the faults, %d after warm-up, %d once idle (max %d)\n",
               rss_window_s, double(rss_warm) / 1024, double(rss_late) / 1024, double(rss_end) / 1024,
-              double(rss_max) / 1024, fds_warm, fds_end, fds_max);
+              double(rss_max) / 1024, fds_base, fds_warm, fds_end, fds_max);
   std::printf("  SIGTERM: exit %s after %.2f s; history: %zu committed by solves, %zu listed, %zu in the file\n\n",
               status ? std::to_string(*status).c_str() : "none", exit_s, s.committed.size(), listed.size(), offline.size());
 
@@ -1152,7 +1155,12 @@ int main(int argc, char** argv) {
   const double rss_growth = rss_warm > 0 ? 100.0 * double(rss_late - rss_warm) / double(rss_warm) : 100;
   v.line(rss_warm > 0 && rss_growth < 5, "daemon RSS growth < 5 %",
          figure("%.1f -> %.1f MiB (%+.1f %%)", double(rss_warm) / 1024, double(rss_late) / 1024, rss_growth));
-  v.line(fds_warm > 0 && fds_end <= fds_warm, "open descriptors flat", figure("%d after warm-up, %d at the end", fds_warm, fds_end));
+  // At the end the connections of the start are open again (the never-reader's is closed,
+  // by the daemon or by the client after its last read); the fault threads' and the
+  // half-open client's were made after the start and are closed again.
+  const int fds_expected = fds_base;
+  v.line(fds_base > 0 && fds_end <= fds_expected, "open descriptors flat",
+         figure("%d before the faults, %d at the end", fds_base, fds_end));
   const double drain_s = o.drain_timeout_ms / 1000.0;
   v.line(status && *status == 0 && exit_s <= drain_s + 1, "SIGTERM: exit 0 within the drain timeout",
          figure("%.2f s (timeout %.0f s), status %s", exit_s, drain_s, status ? std::to_string(*status).c_str() : "none"));
