@@ -15,5 +15,7 @@ add_library(shimmercal_server STATIC
 target_link_libraries(shimmercal_server
   PUBLIC shimmercal_api spdlog::spdlog Boost::headers Threads::Threads
   PRIVATE shimmercal_warnings)
-# Boost.Asio with an io_context, no deprecated interfaces.
-target_compile_definitions(shimmercal_server PUBLIC BOOST_ASIO_NO_DEPRECATED)
+# No BOOST_ASIO_NO_DEPRECATED here: it changes templates that every Asio unit of the program
+# instantiates (how an executor is adapted and queried), and the links, devices and emulator
+# are built without it; one program with both is an ODR violation, which the sanitizer build
+# turned into a garbage service pointer in the emulator's acceptor (docs/reliability.md, "Soak").
