@@ -270,8 +270,14 @@ void read_stream(Shared& s, Reader& r, bool normal) {
   for (const auto& n : ws.notifications) take(n, steady_ns());
   ws.notifications.clear();
   while (!s.readers_give_up) {
-    const WsFrame f = ws.read(1s);
-    if (f.kind == WsFrame::Timeout) continue;
+    // A long bound: a read that times out is cancelled, and Beast ends a WebSocket whose read
+    // was cancelled; 16 streaming devices send a frame every few milliseconds.
+    const WsFrame f = ws.read(30s);
+    if (f.kind == WsFrame::Timeout) {
+      r.error = "no frame for 30 s";
+      r.ended_before_drain = !s.draining;
+      return;
+    }
     if (f.kind != WsFrame::Message) {
       r.ended = f.kind == WsFrame::Closed ? "closed " + std::to_string(f.close_code) + " " + f.close_reason
                                           : "cut: " + f.ec.message();
@@ -533,8 +539,8 @@ std::vector<FaultPlanStep> fault_menu() {
 // Faults on one device, one at a time, each followed by the wait until it streams again.
 void fault_loop(Shared& s, const Device& d, uint64_t seed) {
   ControlClient control(s.control_port);
-  WsClient ws;
-  if (ws.connect(s.port).ec) return;
+  auto ws = std::make_unique<WsClient>();
+  ws->connect(s.port);
   std::mt19937_64 rng(seed);
   const auto menu = fault_menu();
   int id = 0;
@@ -560,14 +566,18 @@ void fault_loop(Shared& s, const Device& d, uint64_t seed) {
     FaultEpisode e{d.id, name, false, 0};
     // Back to streaming: the daemon says so and samples arrive again after the fault's end.
     while (since_s(cleared) < 60) {
-      const json g = ws.call(WsClient::request(++id, "device.get", {{"device", d.id}}));
+      const json g = ws->call(WsClient::request(++id, "device.get", {{"device", d.id}}), 30s);
+      if (!g.is_object()) {  // no answer in time: that WebSocket is over (see read_stream); a new one
+        ws = std::make_unique<WsClient>();
+        ws->connect(s.port);
+      }
       const bool streaming = reply_code(g) == "ok" && g["result"].value("state", "") == "streaming";
       if (streaming && s.last_rx_ns[std::size_t(d.index)] > cleared_ns + 500'000'000) {
         e.recovered = true;
         e.recovery_s = since_s(cleared);
         break;
       }
-      ws.notifications.clear();
+      ws->notifications.clear();
       std::this_thread::sleep_for(250ms);
     }
     if (!e.recovered) e.recovery_s = since_s(cleared);
