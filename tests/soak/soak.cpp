@@ -771,11 +771,13 @@ int main(int argc, char** argv) {
   const double warmup_s = std::min(30.0, o.duration_s / 4);
 
   // The daemon: emulated devices on ptys and the emulator's control port; the shipped
-  // defaults otherwise (rate limits, queues), the drain timeout stated.
+  // defaults otherwise (rate limits, queues), the drain timeout stated. Every client of the
+  // soak comes from 127.0.0.1, about 25 connections at once: above the default per-client
+  // limit of 16, which is meant for one lab machine, not for a whole lab on one address.
   s.control_port = free_loopback_port();
   DaemonProcess daemon({"--simulate", std::to_string(o.devices), "--simulate-control-port",
                         std::to_string(s.control_port), "--drain-timeout-ms", std::to_string(o.drain_timeout_ms),
-                        "--log-level", "info"});
+                        "--max-connections-per-client", "64", "--log-level", "info"});
   if (!o.daemon.empty()) daemon.set_binary(o.daemon);
   if (!daemon.start(30s)) {
     std::fprintf(stderr, "shimmercald did not start:\n%s\n", daemon.log().c_str());
