@@ -30,8 +30,8 @@ namespace shimmercal::testing {
 inline std::filesystem::path daemon_binary() { return std::filesystem::path(SHIMMERCAL_BINARY_DIR) / "daemon" / "shimmercald"; }
 inline std::filesystem::path source_dir() { return SHIMMERCAL_SOURCE_DIR; }
 
-// A loopback port nobody listens on right now (the daemon binds it a moment later; the
-// start-up retries with another port if someone took it in between).
+// A loopback port free right now. Once this returns, a bind(0) or an outgoing connection of
+// any process may be given it too; DaemonProcess::start holds a PortReservation instead.
 inline uint16_t free_loopback_port() {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in a{};
@@ -44,6 +44,35 @@ inline uint16_t free_loopback_port() {
   ::close(fd);
   return ntohs(a.sin_port);
 }
+
+// A loopback port held for a daemon about to start: bound with SO_REUSEADDR and not listening,
+// so the daemon (which sets SO_REUSEADDR too) can bind it, while the kernel gives it to no
+// other bind(0) or outgoing connection meanwhile. With a port merely found free, two tests
+// started at once were given the same one, and the loser's readiness probe was answered by
+// the winner's daemon.
+class PortReservation {
+ public:
+  PortReservation() : fd_(::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0)) {
+    const int on = 1;
+    ::setsockopt(fd_, SOL_SOCKET, SO_REUSEADDR, &on, sizeof on);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    socklen_t len = sizeof a;
+    ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &len);
+    port_ = ntohs(a.sin_port);
+  }
+  ~PortReservation() { ::close(fd_); }
+  PortReservation(const PortReservation&) = delete;
+  PortReservation& operator=(const PortReservation&) = delete;
+
+  uint16_t port() const { return port_; }
+
+ private:
+  int fd_;
+  uint16_t port_ = 0;
+};
 
 inline std::filesystem::path make_temp_dir(const std::string& tag) {
   std::string pattern = (std::filesystem::temp_directory_path() / ("shimmercal-" + tag + "-XXXXXX")).string();
@@ -85,10 +114,13 @@ class DaemonProcess {
   // with the log available through log().
   bool start(std::chrono::milliseconds timeout = std::chrono::seconds(15)) {
     for (int attempt = 0; attempt < 3; ++attempt) {
-      port_ = free_loopback_port();
+      const PortReservation reserved;  // until the daemon is up or has failed
+      port_ = reserved.port();
+      const std::size_t earlier = log().size();  // the log is appended to: judge this attempt's lines only
       spawn();
       if (wait_ready(timeout)) return true;
-      if (!exited_ || log().find("address already in use") == std::string::npos) return false;
+      // The daemon's own hint for EADDRINUSE: the OS's text ("Address already in use") is not ours to match.
+      if (!exited_ || log().find("another program uses that port", earlier) == std::string::npos) return false;
     }
     return false;
   }
