@@ -323,6 +323,17 @@ TEST(CalibrationService, GyroscopeTurnsLeft2DegreesOffAreMeasuredOnEveryAxis) {
   EXPECT_EQ(figures["mag_through_calibration_rotate-z"], 0.0);
 }
 
+// The magnetometer calibrated with the best method (its alignment from a wide-range
+// accelerometer run); the solution becomes the application's parameters.
+void calibrate_magnetometer_best(const CalibrationScript& script) {
+  script.ok("calibration.start", {{"sensor", "wrAccel"}});
+  script.accel_faces("wrAccel");
+  script.ok("calibration.start", {{"sensor", "mag"}});
+  script.mag_rotation();
+  const json mag = script.call("calibration.solve", {{"sensor", "mag"}, {"method", "best"}});
+  ASSERT_TRUE(mag.contains("result")) << mag.dump().substr(0, 600);
+}
+
 // The magnetometer calibrated first: its solution (now the application's parameters) is what
 // the gyroscope solve measures the turn about the vertical through, and it still meets the
 // target against the truth.
@@ -332,12 +343,8 @@ TEST(CalibrationService, AMagnetometerCalibratedFirstMeasuresTheVerticalTurn) {
   ASSERT_TRUE(h.connected.at(0));
   auto c = std::make_shared<TestClient>(1);
   const CalibrationScript script = h.script(c, 0);
-  script.ok("calibration.start", {{"sensor", "wrAccel"}});
-  script.accel_faces("wrAccel");
-  script.ok("calibration.start", {{"sensor", "mag"}});
-  script.mag_rotation();
-  const json mag = script.call("calibration.solve", {{"sensor", "mag"}, {"method", "best"}});
-  ASSERT_TRUE(mag.contains("result")) << mag.dump().substr(0, 600);
+  calibrate_magnetometer_best(script);
+  if (::testing::Test::HasFatalFailure()) return;
   const json app = h.ok(c, "params.get", {{"device", h.ids[0]}, {"source", "app"}, {"sensor", "mag"}});
   ASSERT_EQ(app["sensors"].size(), 1u) << app.dump();
   EXPECT_EQ(app["sensors"][0]["origin"], "best");
@@ -370,11 +377,8 @@ TEST(CalibrationService, AMagnetometerCalibrationStoredOnTheDeviceMeasuresTheVer
   ASSERT_TRUE(h.connected.at(0));
   auto c = std::make_shared<TestClient>(1);
   const CalibrationScript script = h.script(c, 0);
-  script.ok("calibration.start", {{"sensor", "wrAccel"}});
-  script.accel_faces("wrAccel");
-  script.ok("calibration.start", {{"sensor", "mag"}});
-  script.mag_rotation();
-  ASSERT_TRUE(script.call("calibration.solve", {{"sensor", "mag"}, {"method", "best"}}).contains("result"));
+  calibrate_magnetometer_best(script);
+  if (::testing::Test::HasFatalFailure()) return;
   const json w = h.ok(c, "params.writeToDevice", {{"device", h.ids[0]}, {"sensors", {"mag"}}});
   ASSERT_EQ(w["written"].size(), 1u) << w.dump();
 
