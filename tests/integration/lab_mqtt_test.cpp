@@ -27,6 +27,7 @@
 #include "control_client.hpp"
 #include "daemon_process.hpp"
 #include "mosquitto_process.hpp"
+#include "../support/shell_command.hpp"
 #include "rpc_client.hpp"
 
 namespace shimmercal::testing {
@@ -49,22 +50,11 @@ const std::string kAcl =
     "user lab\n"
     "topic readwrite shimmercal/#\n";
 
-struct CliOutput {
-  int status = -1;
-  std::string out;
-};
+using CliOutput = shimmercal::testing::CommandOutput;
 
 CliOutput run_cli(const std::string& args) {
-  const std::string cmd = (std::filesystem::path(SHIMMERCAL_BINARY_DIR) / "cli" / "shimmercal").string() + " " + args + " 2>&1";
-  CliOutput o;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return o;
-  std::array<char, 4096> buf;
-  std::size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) o.out.append(buf.data(), n);
-  const int st = ::pclose(p);
-  o.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return o;
+  return shimmercal::testing::run_shell(
+      (std::filesystem::path(SHIMMERCAL_BINARY_DIR) / "cli" / "shimmercal").string() + " " + args + " 2>&1");
 }
 
 uint64_t metric(const std::string& text, const std::string& series) {

@@ -19,28 +19,16 @@
 
 #include "daemon_process.hpp"
 #include "rpc_client.hpp"
+#include "../support/shell_command.hpp"
 
 namespace shimmercal::testing {
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Output {
-  int status = -1;
-  std::string out;  // stdout and stderr together
-};
+using Output = shimmercal::testing::CommandOutput;  // stdout and stderr together
 
-Output sh(const std::string& command) {
-  Output o;
-  FILE* p = ::popen(("(" + command + ") 2>&1").c_str(), "r");
-  if (!p) return o;
-  std::array<char, 4096> buf;
-  std::size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) o.out.append(buf.data(), n);
-  const int st = ::pclose(p);
-  o.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return o;
-}
+Output sh(const std::string& command) { return shimmercal::testing::run_shell("(" + command + ") 2>&1"); }
 
 bool have(const std::string& tool) { return sh("command -v " + tool + " >/dev/null").status == 0; }
 
