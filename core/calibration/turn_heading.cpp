@@ -102,9 +102,12 @@ struct Measured {
   bool fits = false;  // residuals within the noise
 };
 
+// `centre_sd`: the SD, over the radius, of where the circle's centre is put by anything but the
+// readings' own fit (0 when the map's centre was fitted to them); the circle may sit that far
+// from the map's centre, as a once-round swing of the radial residuals, without a disturbance.
 Measured measure(const std::vector<Vec2>& q_before, const std::vector<Vec2>& q_turn, const std::vector<Vec2>& q_after,
                  const std::vector<double>& z_before, const std::vector<double>& z_turn,
-                 const std::vector<double>& z_after, const CircleMap& map) {
+                 const std::vector<double>& z_after, const CircleMap& map, double centre_sd = 0.0) {
   Measured out;
   TurnHeading& h = out.heading;
   auto window = [&map](const std::vector<Vec2>& q, const std::vector<double>& z) {
@@ -175,8 +178,10 @@ Measured measure(const std::vector<Vec2>& q_before, const std::vector<Vec2>& q_t
                          5.0 * std::pow(fit_relative * closure_rad, 2);
   h.sd_deg = std::sqrt(var_rad) * kDegPerRad;
 
-  const bool radius_off = radius_rms > kResidualNoiseFactor * in_plane_noise + kResidualAllowance ||
-                          radial_binned > bin_factor * radial_noise + kBinAllowance;
+  const double centre_allowance = kBinSds * centre_sd;
+  const bool radius_off =
+      radius_rms > kResidualNoiseFactor * in_plane_noise + kResidualAllowance + centre_allowance ||
+      radial_binned > bin_factor * radial_noise + kBinAllowance + centre_allowance;
   const bool axial_off = axial_rms > kResidualNoiseFactor * axial_noise + kResidualAllowance ||
                          axial_binned > bin_factor * axial_noise + kBinAllowance;
   out.fits = !radius_off && !axial_off;
@@ -228,6 +233,9 @@ std::optional<TurnHeading> measure_turn_heading(const SensorSeries& mag, const T
     std::vector<Vec2> qb, qt, qa;
     std::vector<double> zb, zt, za;
     Vec3 origin_in_plane = Vec3::Zero();  // (e1·(0 - μ), e2·(0 - μ), n·(0 - μ))
+    // Variance (rad²) of the fitted plane's tilt towards e1 and towards e2: the readings' noise
+    // off the plane over their spread along each direction.
+    double tilt_var_e1 = 0, tilt_var_e2 = 0;
   };
   auto frame_of = [&](const Calibrator& c) -> std::optional<Frame> {
     const auto pb = collect(c, w.before_begin_s, w.before_end_s, false);
@@ -254,6 +262,9 @@ std::optional<TurnHeading> measure_turn_heading(const SensorSeries& mag, const T
     put(pt, f.qt, f.zt);
     put(pa, f.qa, f.za);
     f.origin_in_plane = Vec3(-e1.dot(mu), -e2.dot(mu), -n.dot(mu));
+    const double off_plane_var = es.eigenvalues()[0] / double(pt.size());
+    f.tilt_var_e1 = off_plane_var / std::max(es.eigenvalues()[2], 1e-300);
+    f.tilt_var_e2 = off_plane_var / std::max(es.eigenvalues()[1], 1e-300);
     return f;
   };
 
@@ -267,7 +278,14 @@ std::optional<TurnHeading> measure_turn_heading(const SensorSeries& mag, const T
       for (const auto& q : f->qt) r += (q - m.centre).norm();
       m.radius = r / double(f->qt.size());
       m.shape = Mat2::Identity() / m.radius;
-      auto got = measure(f->qb, f->qt, f->qa, f->zb, f->zt, f->za, m);
+      // The centre is where the axis through the calibrated origin meets the plane, so it moves
+      // with the plane's fitted tilt times the plane's distance from the origin: with the field's
+      // dip (its vertical part is 2.4 times the horizontal at 67 deg) a tilt well inside the noise
+      // puts the centre 0.5 % of the radius off and would count as a disturbance. A centre that far
+      // off moves the heading difference across a turn that closes within 2 deg by 0.5 % of 2 deg.
+      const double centre_sd = std::abs(f->origin_in_plane.z()) / m.radius *
+                               std::sqrt(0.5 * (f->tilt_var_e1 + f->tilt_var_e2));
+      auto got = measure(f->qb, f->qt, f->qa, f->zb, f->zt, f->za, m, centre_sd);
       if (got.fits) {
         got.heading.from_calibration = true;
         // The radius in datasheet counts, for messages: |K| of the calibration over its radius.

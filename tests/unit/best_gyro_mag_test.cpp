@@ -10,6 +10,7 @@
 #include "core/calibration/best.hpp"
 #include "core/calibration/solver.hpp"
 #include "core/calibration/turn_heading.hpp"
+#include "core/protocol/device_representation.hpp"
 #include "core/sim/metrics.hpp"
 #include "core/sim/motion.hpp"
 #include "core/sim/scenario.hpp"
@@ -32,10 +33,12 @@ struct Trial {
   double true_turn_deg[3] = {360, 360, 360};
 };
 
-Trial table_turns(sensors::Hardware hw, uint64_t seed) {
+// `yaw_deg`: where the case's x axis points at the start (random when not given).
+Trial table_turns(sensors::Hardware hw, uint64_t seed, std::optional<double> yaw_deg = std::nullopt) {
   Trial t{hw == sensors::Hardware::Shimmer3 ? sim::make_shimmer3_model(seed) : sim::make_shimmer2r_model(seed), {}, {}};
   ScenarioBuilder b(t.model, sim::device_info_for(t.model, hw, 51.2), SensorKind::Gyro, seed * 7 + 1);
-  b.reposition(sim::face_up_attitude(Face::ZPlus, b.rng().uniform(0, 360)));
+  const double yaw = b.rng().uniform(0, 360);
+  b.reposition(sim::face_up_attitude(Face::ZPlus, yaw_deg.value_or(yaw)));
   b.stationary(5.0);
   for (int axis = 0; axis < 3; ++axis) {
     t.true_turn_deg[axis] = 360.0 + (b.rng().uniform() < 0.5 ? -kClosureDeg : kClosureDeg);
@@ -168,6 +171,30 @@ TEST(BestGyroMag, TheMeasuredAngleAndItsUncertaintyAgreeWithTheTruth) {
   // sample timing add a little the noise model does not have).
   EXPECT_LT(spread, 2.0);
   EXPECT_GT(spread, 0.4);
+}
+
+// The magnetometer's calibration as the device stores it (whole counts, alignment in
+// hundredths) still measures the turn through it, every time: the plane's fitted tilt moves
+// the centre the calibration implies by up to 1 % of the radius, which is no disturbance (the
+// emulator's field along case x at the start, as `face D z+` leaves it, is where this showed).
+TEST(BestGyroMag, AStoredMagnetometerCalibrationMeasuresEveryTurnThroughIt) {
+  int through = 0;
+  const int trials = 100;
+  for (int i = 0; i < trials; ++i) {
+    const Trial t = table_turns(sensors::Hardware::Shimmer3, 19000 + uint64_t(i), 0.0);
+    auto ctx = context_for(t, sensors::Hardware::Shimmer3, MagCase::Calibrated);
+    const auto stored =
+        protocol::as_stored_on_device(*ctx.magnetometer, SensorKind::Mag, sensors::Hardware::Shimmer3, "Ga");
+    ASSERT_TRUE(stored.ok()) << stored.error().message;
+    ctx.magnetometer = *stored;
+    const auto sol = solve(t.run, Method::Best, ctx);
+    ASSERT_TRUE(sol.ok()) << sol.error().message;
+    if (sol->figure("mag_through_calibration_rotate-z")->value == 1.0) ++through;
+    EXPECT_LE(scale_errors_pct(sol->parameters, *t.model.truth(SensorKind::Gyro))[2], 0.15) << "trial " << i;
+  }
+  std::printf("[best gyro mag] stored magnetometer calibration: the turn measured through it in %d of %d trials\n",
+              through, trials);
+  EXPECT_EQ(through, trials);
 }
 
 // A datasheet "calibration" (offsets zero, hard iron unknown) does not fit the turn: the
