@@ -15,6 +15,7 @@
 
 #include "daemon_process.hpp"
 #include "rpc_client.hpp"
+#include "../support/shell_command.hpp"
 
 namespace shimmercal::testing {
 namespace {
@@ -318,23 +319,8 @@ unsigned file_mode(const fs::path& p) {
   return st.st_mode & 07777;
 }
 
-struct CliOutput {
-  int status = -1;
-  std::string out;
-};
-
-CliOutput run_cli(const std::string& env, const std::string& args) {
-  const std::string cmd = env + " " + (fs::path(SHIMMERCAL_BINARY_DIR) / "cli" / "shimmercal").string() + " " + args +
-                          " 2>&1";
-  CliOutput o;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return o;
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) o.out.append(buf, n);
-  const int st = ::pclose(p);
-  o.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return o;
+CommandOutput run_cli(const std::string& env, const std::string& args) {
+  return run_shell(env + " " + (fs::path(SHIMMERCAL_BINARY_DIR) / "cli" / "shimmercal").string() + " " + args + " 2>&1");
 }
 
 TEST(UnixSocket, ServesHttpAndWebSocketWithoutTheTokenTcpNeeds) {
@@ -371,7 +357,7 @@ TEST(UnixSocket, ServesHttpAndWebSocketWithoutTheTokenTcpNeeds) {
   // The command line over the Unix socket, by --url and by $SHIMMERCAL_URL, without a token.
   const json connected = rpc_post(over_unix, rpc(7, "device.connect", {{"device", "sim-1"}})).json_body();
   ASSERT_TRUE(connected.contains("result")) << connected.dump().substr(0, 300);
-  CliOutput o = run_cli("", "params get --device sim-1 --source defaults --url unix:" + sock.string());
+  CommandOutput o = run_cli("", "params get --device sim-1 --source defaults --url unix:" + sock.string());
   ASSERT_EQ(o.status, 0) << o.out;
   const json direct = rpc_post(over_unix, rpc(8, "params.get", {{"device", "sim-1"}, {"source", "defaults"}})).json_body();
   EXPECT_EQ(json::parse(o.out, nullptr, false), direct["result"]);

@@ -4,14 +4,10 @@
 // newer schema stops the start-up with a clear error; the history survives a restart.
 #include <gtest/gtest.h>
 #include <sqlite3.h>
+#include <sys/stat.h>
 
-#include <sys/wait.h>
-
-#include <array>
 #include <cstdio>
 #include <fstream>
-
-#include <sys/stat.h>
 
 #include "api/history_methods.hpp"
 #include "core/calibration/side_by_side.hpp"
@@ -22,6 +18,7 @@
 #include "daemon/storage/history_store.hpp"
 #include "tests/integration/daemon_process.hpp"
 #include "tests/integration/rpc_client.hpp"
+#include "../support/shell_command.hpp"
 
 namespace shimmercal::testing {
 namespace {
@@ -169,23 +166,9 @@ TEST(HistoryOverHttp, ExportGivesTheRecordingAndTheParameterFile) {
   EXPECT_FALSE(missing["error"]["data"].value("hint", "").empty());
 }
 
-struct CliOutput {
-  int status = -1;
-  std::string out;
-};
-
-CliOutput run_cli(const std::string& args, bool with_stderr = false) {
-  const std::string cmd = (std::filesystem::path(SHIMMERCAL_BINARY_DIR) / "cli" / "shimmercal").string() + " " + args +
-                          (with_stderr ? " 2>&1" : " 2>/dev/null");
-  CliOutput o;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return o;
-  std::array<char, 4096> buf;
-  std::size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) o.out.append(buf.data(), n);
-  const int st = pclose(p);
-  o.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return o;
+CommandOutput run_cli(const std::string& args, bool with_stderr = false) {
+  return run_shell((std::filesystem::path(SHIMMERCAL_BINARY_DIR) / "cli" / "shimmercal").string() + " " + args +
+                   (with_stderr ? " 2>&1" : " 2>/dev/null"));
 }
 
 // `shimmercal history` reads the same file read-only, also while a writer holds it open.
@@ -196,7 +179,7 @@ TEST(HistoryCli, ListShowResolveWhileTheFileIsOpenForWriting) {
   ASSERT_TRUE(writer.ok());
   const std::string where = " --state-dir " + state_of(d).string();
 
-  CliOutput o = run_cli("history list --json" + where);
+  CommandOutput o = run_cli("history list --json" + where);
   ASSERT_EQ(o.status, 0) << o.out;
   json list = json::parse(o.out);
   ASSERT_EQ(list["entries"].size(), 2u);
@@ -234,7 +217,7 @@ TEST(HistoryCli, ParamsExportOfAHistoryEntry) {
   auto store = storage::HistoryStore::open(storage::history_path(state_of(d).string()));
   ASSERT_TRUE(store.ok());
   for (const int64_t id : ids) {
-    const CliOutput o = run_cli("params export --history " + std::to_string(id) + where);
+    const CommandOutput o = run_cli("params export --history " + std::to_string(id) + where);
     ASSERT_EQ(o.status, 0) << o.out;
     auto exported = api::export_history_entry(**store, id);
     ASSERT_TRUE(exported.ok());
@@ -247,7 +230,7 @@ TEST(HistoryCli, ParamsExportOfAHistoryEntry) {
     EXPECT_EQ(read->file.sets[0].parameters, stored->parameters);  // bit-exact
   }
   const std::filesystem::path out = d.dir() / "entry.ini";
-  CliOutput o = run_cli("params export --history " + std::to_string(ids[0]) + " --db " +
+  CommandOutput o = run_cli("params export --history " + std::to_string(ids[0]) + " --db " +
                         storage::history_path(state_of(d).string()) + " --out " + out.string());
   ASSERT_EQ(o.status, 0) << o.out;
   EXPECT_TRUE(o.out.empty());
@@ -299,7 +282,7 @@ class ParamsThroughTheDaemon : public ::testing::Test {
 };
 
 TEST_F(ParamsThroughTheDaemon, GetGoesThroughTheClientWithTheToken) {
-  CliOutput o = run_cli("params get --device sim-1 --source defaults" + with_token(), true);
+  CommandOutput o = run_cli("params get --device sim-1 --source defaults" + with_token(), true);
   ASSERT_EQ(o.status, 0) << o.out;
   const json direct = rpc({"params.get", {{"device", "sim-1"}, {"source", "defaults"}}});
   ASSERT_TRUE(direct.contains("result")) << direct.dump().substr(0, 300);
@@ -326,7 +309,7 @@ TEST_F(ParamsThroughTheDaemon, GetGoesThroughTheClientWithTheToken) {
 
 TEST_F(ParamsThroughTheDaemon, ExportAndImportAConnectedDevicesFile) {
   const std::filesystem::path file = token_dir_ / "sim-1.ini";
-  CliOutput o = run_cli("params export --device sim-1 --ranges all --source device --out " + file.string() +
+  CommandOutput o = run_cli("params export --device sim-1 --ranges all --source device --out " + file.string() +
                         with_token(), true);
   ASSERT_EQ(o.status, 0) << o.out;
   auto read = formats::read_parameter_file(read_text(file));

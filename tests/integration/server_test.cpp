@@ -10,6 +10,7 @@
 
 #include "daemon_process.hpp"
 #include "rpc_client.hpp"
+#include "../support/shell_command.hpp"
 
 namespace shimmercal::testing {
 namespace {
@@ -17,14 +18,7 @@ namespace {
 std::string run_capture(const std::vector<std::string>& args) {
   std::string cmd = daemon_binary().string();
   for (const auto& a : args) cmd += " " + a;
-  std::string out;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return out;
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  ::pclose(p);
-  return out;
+  return run_shell(cmd).out;
 }
 
 json rpc(int id, const std::string& method, json params = json::object()) { return WsClient::request(id, method, std::move(params)); }
