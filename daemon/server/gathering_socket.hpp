@@ -37,9 +37,10 @@ class GatheringSocket {
   socket_type& next_layer() noexcept { return socket_; }
   const socket_type& next_layer() const noexcept { return socket_; }
 
-  // The session sets this while more of its messages are queued behind the one it is about
-  // to write, and clears it before the last one. Gathering also stops at max_pending_bytes,
-  // so a long queue goes out in bounded sends.
+  // The session sets this while more messages of the batch it is writing follow the one it
+  // is about to write, and clears it before the batch's last one (a batch is what was queued
+  // when it began: send_queue.hpp). Gathering also stops at max_pending_bytes, so a long
+  // batch goes out in bounded sends.
   void set_more_follows(bool more) noexcept { more_follows_ = more; }
 
   template <class MutableBufferSequence, class ReadHandler>

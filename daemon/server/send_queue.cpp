@@ -23,20 +23,28 @@ bool SendQueue::push_live(const std::string& key, Message m) {
 }
 
 std::optional<SendQueue::Item> SendQueue::pop() {
-  if (!control_.empty()) {
-    Message m = std::move(control_.front());
-    control_.pop_front();
-    control_bytes_ -= m->size();
-    return Item{std::move(m), false};
+  if (empty()) {
+    batch_left_ = 0;
+    return std::nullopt;
   }
-  if (!live_order_.empty()) {
+  if (batch_left_ == 0) batch_left_ = control_.size() + live_order_.size();
+  Item item;
+  if (!control_.empty()) {
+    item.message = std::move(control_.front());
+    control_.pop_front();
+    control_bytes_ -= item.message->size();
+  } else {
     const auto it = live_.find(live_order_.front());
     live_order_.pop_front();
-    Message m = std::move(it->second);
+    item.message = std::move(it->second);
+    item.live = true;
     live_.erase(it);
-    return Item{std::move(m), true};
   }
-  return std::nullopt;
+  --batch_left_;
+  // A dropped live slot may have shrunk the batch: it never outlasts the queue.
+  if (empty()) batch_left_ = 0;
+  item.batch_continues = batch_left_ > 0;
+  return item;
 }
 
 void SendQueue::drop_live(const std::string& key) {
@@ -49,6 +57,7 @@ void SendQueue::clear() {
   control_bytes_ = 0;
   live_.clear();
   live_order_.clear();
+  batch_left_ = 0;
 }
 
 }  // namespace shimmercal::server

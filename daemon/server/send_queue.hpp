@@ -6,6 +6,13 @@
 //    by the next one of the same subscription, so a slow reader sees fresh data, not a
 //    growing backlog.
 // Control messages go first. Pure logic: the session calls it on its strand.
+//
+// Messages also leave in batches (one socket write each, gathering_socket.hpp): a batch is
+// what was queued when it began, so one that arrives while a batch is being written waits for
+// the next. Without that bound a queue that refills as fast as it drains (a busy daemon, many
+// streaming subscriptions) never ended its batch, and the client got nothing until the
+// gathered bytes reached their cap: every fast reader of a CPU-starved daemon at once saw
+// 30 s of silence.
 #include <cstddef>
 #include <deque>
 #include <map>
@@ -32,6 +39,7 @@ class SendQueue {
   struct Item {
     Message message;
     bool live = false;
+    bool batch_continues = false;  // more of this message's batch follow it
   };
   // The next message to write: control first, then live slots in the order they filled.
   std::optional<Item> pop();
@@ -49,6 +57,7 @@ class SendQueue {
   std::size_t control_bytes_ = 0;
   std::map<std::string, Message, std::less<>> live_;
   std::deque<std::string> live_order_;  // keys with a pending batch, each once
+  std::size_t batch_left_ = 0;          // messages of the current batch not yet popped
 };
 
 }  // namespace shimmercal::server

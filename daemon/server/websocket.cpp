@@ -209,8 +209,9 @@ class WsSession final : public std::enable_shared_from_this<WsSession>,
     }
     writing_ = std::move(next->message);
     writing_live_ = next->live;
-    // Messages queued together leave in one socket write (gathering_socket.hpp).
-    ws_.next_layer().set_more_follows(!queue_.empty());
+    // Messages queued together leave in one socket write (gathering_socket.hpp), a batch at
+    // a time (send_queue.hpp).
+    ws_.next_layer().set_more_follows(next->batch_continues);
     ws_.async_write(net::buffer(*writing_), beast::bind_front_handler(&WsSession::on_write, shared_from_this()));
   }
 

@@ -55,6 +55,58 @@ TEST(SendQueue, ControlLimitsRefuseInsteadOfDropping) {
   EXPECT_EQ(q.control_bytes(), 0u);
 }
 
+// A batch is what was queued when it began: messages that arrive while it is written wait for
+// the next one, so a queue that refills as fast as it drains still ends its batches (and the
+// gathered bytes leave the daemon) instead of holding everything back.
+TEST(SendQueue, ABatchEndsWithWhatWasQueuedWhenItBegan) {
+  SendQueue q({10, 1000});
+  ASSERT_TRUE(q.push_control(msg("r1")));
+  q.push_live("a", msg("a1"));
+  q.push_live("b", msg("b1"));
+  auto m = q.pop();
+  EXPECT_EQ(*m->message, "r1");
+  EXPECT_TRUE(m->batch_continues);
+  // While the batch is written every slot fills again, and a new one appears.
+  q.push_live("c", msg("c1"));
+  m = q.pop();
+  EXPECT_EQ(*m->message, "a1");
+  EXPECT_TRUE(m->batch_continues);
+  q.push_live("a", msg("a2"));
+  m = q.pop();
+  EXPECT_EQ(*m->message, "b1");
+  EXPECT_FALSE(m->batch_continues) << "the batch of three ends here although c1 and a2 wait";
+  // The next batch: what is queued now.
+  m = q.pop();
+  EXPECT_EQ(*m->message, "c1");
+  EXPECT_TRUE(m->batch_continues);
+  m = q.pop();
+  EXPECT_EQ(*m->message, "a2");
+  EXPECT_FALSE(m->batch_continues);
+  EXPECT_FALSE(q.pop());
+}
+
+// A live slot dropped (an unsubscription) during a batch: the batch ends with the queue, and
+// never says more follow when nothing does.
+TEST(SendQueue, ABatchNeverOutlastsTheQueue) {
+  SendQueue q({10, 1000});
+  q.push_live("a", msg("a1"));
+  q.push_live("b", msg("b1"));
+  q.push_live("c", msg("c1"));
+  EXPECT_TRUE(q.pop()->batch_continues);
+  q.drop_live("c");
+  const auto m = q.pop();
+  EXPECT_EQ(*m->message, "b1");
+  EXPECT_FALSE(m->batch_continues);
+  q.push_live("d", msg("d1"));
+  EXPECT_FALSE(q.pop()->batch_continues);  // a batch of its own
+  q.push_live("e", msg("e1"));
+  q.push_live("f", msg("f1"));
+  EXPECT_TRUE(q.pop()->batch_continues);
+  q.clear();
+  q.push_live("g", msg("g1"));
+  EXPECT_FALSE(q.pop()->batch_continues);
+}
+
 TEST(TokenBucketTest, BurstThenRate) {
   const auto t0 = TokenBucket::Clock::time_point{};
   TokenBucket b(10, 3, t0);
