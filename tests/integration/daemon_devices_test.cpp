@@ -66,10 +66,11 @@ struct StreamTally {
 class Devices : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    control_port_ = free_loopback_port();
-    daemon_ = new DaemonProcess({"--simulate", "8", "--simulate-control-port", std::to_string(control_port_),
-                                 "--log-level", "info", "--rate-limit-per-s", "1000", "--rate-limit-burst", "1000"});
+    daemon_ = new DaemonProcess({"--simulate", "8", "--simulate-control-port", "0", "--log-level", "info",
+                                 "--rate-limit-per-s", "1000", "--rate-limit-burst", "1000"});
     ASSERT_TRUE(daemon_->start()) << daemon_->log();
+    control_port_ = daemon_->emulator_control_port();
+    ASSERT_NE(control_port_, 0) << daemon_->log();
     // A separate emulator process: device 0 (LogAndStream 1.x) over TCP, device 1 (Shimmer2r) over its pty.
     sim_ = new SimProcess({"--devices", "2", "--profile", "shimmer3-ls1", "--profile", "shimmer2r-bts12", "--pty",
                            "--tcp-base-port", "0", "--seed", "5"});

@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -20,6 +21,7 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -31,7 +33,8 @@ inline std::filesystem::path daemon_binary() { return std::filesystem::path(SHIM
 inline std::filesystem::path source_dir() { return SHIMMERCAL_SOURCE_DIR; }
 
 // A loopback port free right now. Once this returns, a bind(0) or an outgoing connection of
-// any process may be given it too; DaemonProcess::start holds a PortReservation instead.
+// any process may be given it too; DaemonProcess::start holds a PortReservation instead, and
+// the emulator's control port is the daemon's choice (emulator_control_port).
 inline uint16_t free_loopback_port() {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in a{};
@@ -199,6 +202,16 @@ class DaemonProcess {
   pid_t pid() const { return pid_; }
   const std::filesystem::path& dir() const { return dir_; }
   std::string log() const { return read_text(dir_ / "daemon.log"); }
+
+  // The emulator's control port of a daemon started with `--simulate-control-port 0`, from
+  // its log ("emulator control on ..."); 0 when it has none. The daemon picks the port: one
+  // found free beforehand could be taken by another test before the daemon binds it.
+  uint16_t emulator_control_port() const {
+    static constexpr std::string_view kLine = "emulator control on 127.0.0.1:";
+    const std::string text = log();
+    const auto at = text.find(kLine);
+    return at == std::string::npos ? 0 : static_cast<uint16_t>(std::atoi(text.c_str() + at + kLine.size()));
+  }
 
  private:
   bool healthz_answers() const {

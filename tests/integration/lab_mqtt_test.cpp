@@ -107,12 +107,13 @@ class LabOverMqtt : public ::testing::Test {
       args.push_back("--token-file");
       args.push_back(token_file_);
     }
-    control_ports_[name] = free_loopback_port();
     args.push_back("--simulate-control-port");
-    args.push_back(std::to_string(control_ports_[name]));
+    args.push_back("0");
     for (const auto& e : o.extra) args.push_back(e);
     auto d = std::make_unique<DaemonProcess>(args);
     EXPECT_TRUE(d->start()) << d->log();
+    control_ports_[name] = d->emulator_control_port();
+    EXPECT_NE(control_ports_[name], 0) << d->log();
     return *(hosts_[name] = std::move(d));
   }
 

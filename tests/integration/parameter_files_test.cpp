@@ -50,12 +50,12 @@ class ParameterFiles : public ::testing::Test {
   }
 
   void start() {
-    control_port_ = free_loopback_port();
     daemon_ = std::make_unique<DaemonProcess>(std::vector<std::string>{
         "--simulate", "1", "--simulate-profiles", "shimmer3-ls016-newimu", "--simulate-fast",
-        "--simulate-control-port", std::to_string(control_port_), "--rate-limit-per-s", "1000", "--rate-limit-burst",
-        "1000"});
+        "--simulate-control-port", "0", "--rate-limit-per-s", "1000", "--rate-limit-burst", "1000"});
     ASSERT_TRUE(daemon_->start()) << daemon_->log();
+    control_port_ = daemon_->emulator_control_port();
+    ASSERT_NE(control_port_, 0) << daemon_->log();
     control_ = std::make_unique<ControlClient>(control_port_);
   }
 

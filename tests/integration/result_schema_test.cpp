@@ -40,11 +40,12 @@ std::string json_pointer(const std::string& path) {
 class ResultSchemas : public ::testing::Test {
  protected:
   void SetUp() override {
-    control_port_ = free_loopback_port();
     daemon_ = std::make_unique<DaemonProcess>(std::vector<std::string>{
-        "--simulate", "1", "--simulate-profiles", "shimmer3-ls016", "--simulate-fast", "--simulate-control-port",
-        std::to_string(control_port_), "--test-source", "--rate-limit-per-s", "1000", "--rate-limit-burst", "1000"});
+        "--simulate", "1", "--simulate-profiles", "shimmer3-ls016", "--simulate-fast", "--simulate-control-port", "0",
+        "--test-source", "--rate-limit-per-s", "1000", "--rate-limit-burst", "1000"});
     ASSERT_TRUE(daemon_->start()) << daemon_->log();
+    control_port_ = daemon_->emulator_control_port();
+    ASSERT_NE(control_port_, 0) << daemon_->log();
     control_ = std::make_unique<ControlClient>(control_port_);
     ASSERT_FALSE(ws_.connect(daemon_->port()).ec);
     const HttpReply doc = http_request(daemon_->port(), http::verb::get, "/openrpc.json");

@@ -774,13 +774,12 @@ int main(int argc, char** argv) {
   // defaults otherwise (rate limits, queues), the drain timeout stated. Every client of the
   // soak comes from 127.0.0.1, about 25 connections at once: above the default per-client
   // limit of 16, which is meant for one lab machine, not for a whole lab on one address.
-  s.control_port = free_loopback_port();
-  DaemonProcess daemon({"--simulate", std::to_string(o.devices), "--simulate-control-port",
-                        std::to_string(s.control_port), "--drain-timeout-ms", std::to_string(o.drain_timeout_ms),
-                        "--max-connections-per-client", "64", "--log-level", "info"});
+  DaemonProcess daemon({"--simulate", std::to_string(o.devices), "--simulate-control-port", "0",
+                        "--drain-timeout-ms", std::to_string(o.drain_timeout_ms), "--max-connections-per-client", "64",
+                        "--log-level", "info"});
   if (!o.daemon.empty()) daemon.set_binary(o.daemon);
-  if (!daemon.start(30s)) {
-    std::fprintf(stderr, "shimmercald did not start:\n%s\n", daemon.log().c_str());
+  if (!daemon.start(30s) || (s.control_port = daemon.emulator_control_port()) == 0) {
+    std::fprintf(stderr, "shimmercald did not start (or named no emulator control port):\n%s\n", daemon.log().c_str());
     return 1;
   }
   s.port = daemon.port();
