@@ -48,20 +48,22 @@ inline uint16_t free_loopback_port() {
   return ntohs(a.sin_port);
 }
 
-// A loopback port held for a daemon about to start: bound with SO_REUSEADDR and not listening,
-// so the daemon (which sets SO_REUSEADDR too) can bind it, while the kernel gives it to no
-// other bind(0) or outgoing connection meanwhile. With a port merely found free, two tests
-// started at once were given the same one, and the loser's readiness probe was answered by
-// the winner's daemon.
+// A loopback port held for a server about to start: bound with SO_REUSEADDR and not listening,
+// so the server (shimmercald and Mosquitto set SO_REUSEADDR too) can bind it, while the kernel
+// gives it to no other bind(0) or outgoing connection meanwhile. With a port merely found
+// free, two tests started at once were given the same one, and the loser's readiness probe
+// was answered by the winner's daemon. `port` 0 reserves a free one; another holds that one
+// again (a broker restarted on its port), or none when it is taken (port() is then 0).
 class PortReservation {
  public:
-  PortReservation() : fd_(::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0)) {
+  explicit PortReservation(uint16_t port = 0) : fd_(::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0)) {
     const int on = 1;
     ::setsockopt(fd_, SOL_SOCKET, SO_REUSEADDR, &on, sizeof on);
     sockaddr_in a{};
     a.sin_family = AF_INET;
     a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    ::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    a.sin_port = htons(port);
+    if (::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) return;
     socklen_t len = sizeof a;
     ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &len);
     port_ = ntohs(a.sin_port);

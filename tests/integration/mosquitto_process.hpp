@@ -83,9 +83,12 @@ class MosquittoProcess {
 
   // Writes the files (once) and starts the broker; true once its port accepts connections.
   bool start() {
+    // The port is held until the broker listens (the first start picks it, a restart holds the
+    // same one again).
+    const PortReservation reserved(port_);
     if (port_ == 0) {
-      port_ = free_loopback_port();
-      if (!write_files()) return false;
+      port_ = reserved.port();
+      if (port_ == 0 || !write_files()) return false;
     }
     const std::string bin = find_program("mosquitto").string();
     const std::string conf = (dir_ / "mosquitto.conf").string();
