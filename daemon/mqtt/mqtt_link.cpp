@@ -36,6 +36,9 @@ namespace {
 constexpr int kSendBufferBytes = 64 * 1024;
 // Reads of one wake-up before the strand lets other handlers run.
 constexpr int kMaxReadsPerWakeup = 256;
+constexpr const char* kDroppedHelp =
+    "MQTT messages dropped, by reason (queueFull: the broker does not take them as fast as they come; "
+    "disconnected: no broker; connectionLost: unwritten when the link broke)";
 
 void init_library() {
   static std::once_flag once;
@@ -63,18 +66,9 @@ struct Link::Impl : std::enable_shared_from_this<Impl> {
         log(spdlog::default_logger()->clone("mqtt")),
         connects(m.counter("shimmercal_mqtt_connects_total", "accepted connections to the MQTT broker")),
         written(m.counter("shimmercal_mqtt_written_total", "MQTT messages written to the broker's socket")),
-        dropped_full(m.counter("shimmercal_mqtt_dropped_total",
-                               "MQTT messages dropped, by reason (queueFull: the broker does not take them as fast as "
-                               "they come; disconnected: no broker; connectionLost: unwritten when the link broke)",
-                               {{"reason", "queueFull"}})),
-        dropped_down(m.counter("shimmercal_mqtt_dropped_total",
-                               "MQTT messages dropped, by reason (queueFull: the broker does not take them as fast as "
-                               "they come; disconnected: no broker; connectionLost: unwritten when the link broke)",
-                               {{"reason", "disconnected"}})),
-        dropped_lost(m.counter("shimmercal_mqtt_dropped_total",
-                               "MQTT messages dropped, by reason (queueFull: the broker does not take them as fast as "
-                               "they come; disconnected: no broker; connectionLost: unwritten when the link broke)",
-                               {{"reason", "connectionLost"}})),
+        dropped_full(m.counter("shimmercal_mqtt_dropped_total", kDroppedHelp, {{"reason", "queueFull"}})),
+        dropped_down(m.counter("shimmercal_mqtt_dropped_total", kDroppedHelp, {{"reason", "disconnected"}})),
+        dropped_lost(m.counter("shimmercal_mqtt_dropped_total", kDroppedHelp, {{"reason", "connectionLost"}})),
         coalesced(m.counter("shimmercal_mqtt_retained_coalesced_total",
                             "retained MQTT state replaced by a newer value before it was written")) {
     init_library();

@@ -3,36 +3,32 @@
 #include <fmt/format.h>
 
 namespace shimmercal::server {
+namespace {
+
+// One help text per metric, shared by its labelled counters.
+constexpr const char* kRejectedHelp =
+    "connections refused (503) at a connection limit with no idle connection to close, by limit";
+constexpr const char* kEvictedHelp = "idle connections closed to admit a new one at a connection limit, by limit";
+constexpr const char* kRefusedHelp = "requests refused before dispatch, by reason";
+constexpr const char* kWsSentHelp = "WebSocket messages written, by class";
+
+}  // namespace
 
 ServerMetrics::ServerMetrics(MetricsRegistry& m)
     : registry(m),
       connections_total(m.counter("shimmercal_connections_total", "TCP connections accepted")),
-      refused_connection_total(m.counter("shimmercal_connections_rejected_total",
-                                         "connections refused (503) at a connection limit with no idle connection to "
-                                         "close, by limit",
-                                         {{"limit", "total"}})),
-      refused_connection_per_client(m.counter("shimmercal_connections_rejected_total",
-                                              "connections refused (503) at a connection limit with no idle connection "
-                                              "to close, by limit",
-                                              {{"limit", "per_client"}})),
-      evicted_for_total(m.counter("shimmercal_connections_evicted_total",
-                                  "idle connections closed to admit a new one at a connection limit, by limit",
-                                  {{"limit", "total"}})),
-      evicted_for_per_client(m.counter("shimmercal_connections_evicted_total",
-                                       "idle connections closed to admit a new one at a connection limit, by limit",
-                                       {{"limit", "per_client"}})),
-      refused_host(m.counter("shimmercal_requests_refused_total", "requests refused before dispatch, by reason",
-                             {{"reason", "host"}})),
-      refused_origin(m.counter("shimmercal_requests_refused_total", "requests refused before dispatch, by reason",
-                               {{"reason", "origin"}})),
-      refused_token(m.counter("shimmercal_requests_refused_total", "requests refused before dispatch, by reason",
-                              {{"reason", "token"}})),
-      refused_too_large(m.counter("shimmercal_requests_refused_total", "requests refused before dispatch, by reason",
-                                  {{"reason", "size"}})),
-      ws_sent_control(m.counter("shimmercal_ws_messages_sent_total", "WebSocket messages written, by class",
-                                {{"class", "control"}})),
-      ws_sent_live(m.counter("shimmercal_ws_messages_sent_total", "WebSocket messages written, by class",
-                             {{"class", "live"}})),
+      refused_connection_total(m.counter("shimmercal_connections_rejected_total", kRejectedHelp, {{"limit", "total"}})),
+      refused_connection_per_client(
+          m.counter("shimmercal_connections_rejected_total", kRejectedHelp, {{"limit", "per_client"}})),
+      evicted_for_total(m.counter("shimmercal_connections_evicted_total", kEvictedHelp, {{"limit", "total"}})),
+      evicted_for_per_client(
+          m.counter("shimmercal_connections_evicted_total", kEvictedHelp, {{"limit", "per_client"}})),
+      refused_host(m.counter("shimmercal_requests_refused_total", kRefusedHelp, {{"reason", "host"}})),
+      refused_origin(m.counter("shimmercal_requests_refused_total", kRefusedHelp, {{"reason", "origin"}})),
+      refused_token(m.counter("shimmercal_requests_refused_total", kRefusedHelp, {{"reason", "token"}})),
+      refused_too_large(m.counter("shimmercal_requests_refused_total", kRefusedHelp, {{"reason", "size"}})),
+      ws_sent_control(m.counter("shimmercal_ws_messages_sent_total", kWsSentHelp, {{"class", "control"}})),
+      ws_sent_live(m.counter("shimmercal_ws_messages_sent_total", kWsSentHelp, {{"class", "live"}})),
       ws_live_coalesced(m.counter("shimmercal_ws_live_coalesced_total",
                                   "live-data batches replaced by a newer one before a slow client read them")),
       ws_gathered_writes(m.counter("shimmercal_ws_gathered_writes_total",

@@ -290,6 +290,14 @@ TEST(CalibrationService, Shimmer3BestAtLeastAsGoodAsShimmer) {
 // The manual's gyroscope procedure through the daemon, the emulated hand leaving every turn
 // 2 deg short of or past where it began (rotate-z flat on the table: about the vertical, which
 // only the magnetometer sees). Best, against the emulator's truth, on every axis.
+// The quality figures of a calibration.solve reply, by name.
+std::map<std::string, double> quality_figures(const json& solve_reply) {
+  std::map<std::string, double> figures;
+  for (const auto& q : solve_reply["result"]["solution"]["quality"])
+    figures[q["name"].get<std::string>()] = q["value"].get<double>();
+  return figures;
+}
+
 TEST(CalibrationService, GyroscopeTurnsLeft2DegreesOffAreMeasuredOnEveryAxis) {
   Harness h({"shimmer3-ls016"});
   ASSERT_TRUE(h.sim.ready);
@@ -307,8 +315,7 @@ TEST(CalibrationService, GyroscopeTurnsLeft2DegreesOffAreMeasuredOnEveryAxis) {
   ASSERT_TRUE(est);
   const auto tru = CalibrationScript::truth_of(truth, "gyro", r["result"]["range_code"].get<int>());
   const shimmercal::Mat3 e = est->gain_matrix().inverse() * tru.gain_matrix();
-  std::map<std::string, double> figures;
-  for (const auto& q : r["result"]["solution"]["quality"]) figures[q["name"].get<std::string>()] = q["value"].get<double>();
+  auto figures = quality_figures(r);
   for (int k = 0; k < 3; ++k) {
     const double scale_pct = std::abs(e.col(k).norm() - 1.0) * 100.0;
     const std::string turn = std::string("rotate-") + "xyz"[k];
@@ -354,8 +361,7 @@ TEST(CalibrationService, AMagnetometerCalibratedFirstMeasuresTheVerticalTurn) {
   const json truth = script.control("truth " + script.index());
   const json r = script.call("calibration.solve", {{"sensor", "gyro"}, {"method", "best"}});
   ASSERT_TRUE(r.contains("result")) << r.dump().substr(0, 600);
-  std::map<std::string, double> figures;
-  for (const auto& q : r["result"]["solution"]["quality"]) figures[q["name"].get<std::string>()] = q["value"].get<double>();
+  auto figures = quality_figures(r);
   EXPECT_EQ(figures["closure_source_rotate-z"], 2.0);
   EXPECT_EQ(figures["mag_through_calibration_rotate-z"], 1.0) << "the magnetometer's app parameters were not used";
   const auto est = shimmercal::formats::parameters_from_json(r["result"]["solution"]["parameters"]);
@@ -403,8 +409,7 @@ TEST(CalibrationService, AMagnetometerCalibrationStoredOnTheDeviceMeasuresTheVer
   const json r = afresh.call("calibration.solve", {{"sensor", "gyro"}, {"method", "best"}});
   fresh->shutdown();
   ASSERT_TRUE(r.contains("result")) << r.dump().substr(0, 600);
-  std::map<std::string, double> figures;
-  for (const auto& q : r["result"]["solution"]["quality"]) figures[q["name"].get<std::string>()] = q["value"].get<double>();
+  auto figures = quality_figures(r);
   EXPECT_EQ(figures["closure_source_rotate-z"], 2.0);
   EXPECT_EQ(figures["mag_through_calibration_rotate-z"], 1.0) << "the device's magnetometer calibration was not used";
 }

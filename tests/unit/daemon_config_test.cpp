@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 
 #include "daemon/config.hpp"
 
@@ -185,30 +186,24 @@ TEST(ConfigTest, MqttKeys) {
     ASSERT_FALSE(r.ok()) << words;
     EXPECT_NE(r.error().message.find(words), std::string::npos) << r.error().message;
   };
+  // Each a change to a valid configuration, and words of the error it gets.
+  const std::vector<std::pair<std::function<void(Config&)>, std::string>> refusals = {
+      {[](Config& x) { x.mqtt_url = "tcp://broker"; }, "not a broker address"},
+      {[](Config& x) { x.mqtt_url = "mqtts://broker"; }, "mqtt_ca_file is not set"},
+      {[](Config& x) { x.mqtt_ca_file = "/nonexistent/ca.pem"; }, "not mqtts://"},
+      {[](Config& x) { x.host_name = "a/b"; }, "host_name"},
+      {[](Config& x) { x.mqtt_topic_prefix = "lab/#"; }, "wildcard"},
+      {[](Config& x) { x.mqtt_data = {"sim-1"}; }, "ID@HZ"},
+      {[](Config& x) { x.mqtt_data = {"sim-1@0"}; }, "ID@HZ"},
+  };
   Config base;
   base.mqtt_url = "mqtt://broker:1883";
   base.host_name = "bench-3";
-  Config x = base;
-  x.mqtt_url = "tcp://broker";
-  refused(x, "not a broker address");
-  x = base;
-  x.mqtt_url = "mqtts://broker";
-  refused(x, "mqtt_ca_file is not set");
-  x = base;
-  x.mqtt_ca_file = "/nonexistent/ca.pem";
-  refused(x, "not mqtts://");
-  x = base;
-  x.host_name = "a/b";
-  refused(x, "host_name");
-  x = base;
-  x.mqtt_topic_prefix = "lab/#";
-  refused(x, "wildcard");
-  x = base;
-  x.mqtt_data = {"sim-1"};
-  refused(x, "ID@HZ");
-  x = base;
-  x.mqtt_data = {"sim-1@0"};
-  refused(x, "ID@HZ");
+  for (const auto& [change, words] : refusals) {
+    Config x = base;
+    change(x);
+    refused(x, words);
+  }
 
   // The credentials file: username line, password line.
   const auto path = std::filesystem::temp_directory_path() / "shimmercald-mqtt-credentials-test";
